@@ -1,0 +1,1 @@
+"""Generic polytopes and robust control invariant sets: matrices in, sets out."""
