@@ -1,0 +1,383 @@
+"""Scenario files: one TOML file names the machine, the path, the feed limits, the tolerances, the
+sampling period, the set design, the MPC settings and the plant options of one experiment.
+
+Every field is validated; unknown keys are errors. Errors are :class:`~mpc_gantry.errors.InputError`
+naming the dotted field, the value and what is allowed, plus the file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import tomllib
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mpc_gantry.errors import InputError
+
+SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+
+PATH_KINDS = ("yuan_circle", "garcia_point_to_point", "garcia_diagonal", "garcia_ballbar", "lines")
+ALGORITHMS = ("grow", "rpi", "max")
+
+
+@dataclass(frozen=True)
+class PathSpec:
+    """Which path to cut. ``params`` go to the path builder of :mod:`mpc_gantry.paths`."""
+
+    kind: str
+    params: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class FeedSpec:
+    """Per-axis feed limits: ``v_max`` [m/s], ``a_max`` [m/s^2], optional ``jerk_time`` [s]."""
+
+    v_max: tuple[float, float]
+    a_max: tuple[float, float]
+    jerk_time: float | None = None
+
+
+@dataclass(frozen=True)
+class ToleranceSpec:
+    """Contour tolerance ``eps_c`` and its split ``eps_x + eps_y <= eps_c`` [m].
+
+    ``theta_max`` [rad] is the paper's hand-picked Remark-1 angle, kept for comparison; the
+    toolbox certifies the angle bound of its own beam set.
+    """
+
+    eps_c: float
+    eps_x: float
+    eps_y: float
+    theta_max: float | None = None
+
+
+@dataclass(frozen=True)
+class SetSpec:
+    """Design of the invariant-set pair.
+
+    Attributes
+    ----------
+    seg_lo, seg_hi : float
+        Head operating range covered by the beam models [m].
+    seg_count : int
+        Number of head-position segments (one beam model each).
+    theta_level : float
+        Beam-angle bound imposed in the beam set [rad].
+    w_contract : float
+        Contract between the axes: the beam guarantees ``|d theta_ddot| <= w_contract`` [m/s^2],
+        the head axis assumes it.
+    head_margin : float
+        Extra head disturbance for what the model omits [m/s^2].
+    beam_margin : tuple of float
+        Extra beam disturbance ``(F_d1 [N], F_d2 [N m])``.
+    algorithm : str
+        ``"grow"`` (inside-out from the RPI set), ``"rpi"`` (feedback RPI only) or ``"max"``.
+    grow_iterations : int
+        Iteration cap of the inside-out growth.
+    """
+
+    seg_lo: float = -0.055
+    seg_hi: float = 0.055
+    seg_count: int = 23
+    theta_level: float = 5e-5
+    w_contract: float = 4.0
+    head_margin: float = 0.3
+    beam_margin: tuple[float, float] = (10.0, 5.0)
+    algorithm: str = "grow"
+    grow_iterations: int = 3
+
+
+@dataclass(frozen=True)
+class MPCSpec:
+    """MPC settings: horizon and the weights of Y(22)/Y(24) in SI units (1/m^2, 1/A^2)."""
+
+    horizon: int = 10
+    Q_x: float = 1e5
+    R_x: float = 0.02
+    Q_y: float = 1e5
+    R_y: float = 0.02
+    constrained: bool = True
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """Plant options (see :class:`mpc_gantry.plant.PlantOptions`)."""
+
+    saturate: bool = True
+    quantise: bool = True
+    noise_std_m: float = 0.0
+    input_delay_steps: int = 0
+    substeps: int | None = None
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated experiment description."""
+
+    name: str
+    description: str
+    machine: str
+    Ts: float
+    path: PathSpec
+    feed: FeedSpec
+    tolerance: ToleranceSpec
+    sets: SetSpec
+    mpc: MPCSpec
+    plant: PlantSpec
+    source_file: str = ""
+    paper_result: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """Plain-data form (for hashing and reports)."""
+        d = asdict(self)
+        d.pop("source_file")
+        return d
+
+    def hash(self, *parts: Any) -> str:
+        """SHA-256 of the scenario content and any extra parts (e.g. machine data)."""
+        blob = json.dumps([self.to_dict(), *parts], sort_keys=True, default=str).encode()
+        return hashlib.sha256(blob).hexdigest()
+
+
+# ---- validation helpers ------------------------------------------------------------------
+
+
+class _Reader:
+    def __init__(self, data: dict, prefix: str, source: str):
+        if not isinstance(data, dict):
+            raise InputError(prefix, data, "a table", source)
+        self.data = dict(data)
+        self.prefix = prefix
+        self.source = source
+        self.used: set[str] = set()
+
+    def _f(self, key: str) -> str:
+        return f"{self.prefix}.{key}" if self.prefix else key
+
+    def get(self, key: str, default: Any = ...) -> Any:
+        self.used.add(key)
+        if key not in self.data:
+            if default is ...:
+                raise InputError(self._f(key), None, "this field is required", self.source)
+            return default
+        return self.data[key]
+
+    def number(self, key, default=..., lo=None, hi=None, lo_open=False, unit=""):
+        v = self.get(key, default)
+        if v is None and default is None:
+            return None
+        allowed = f"a number{' in ' + unit if unit else ''}"
+        if lo is not None or hi is not None:
+            lo_s = "(" if lo_open else "["
+            lo_v = lo if lo is not None else "-inf"
+            hi_v = hi if hi is not None else "inf"
+            allowed += f" in {lo_s}{lo_v}, {hi_v}]"
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise InputError(self._f(key), v, allowed, self.source)
+        if lo is not None and (v < lo or (lo_open and v == lo)):
+            raise InputError(self._f(key), v, allowed, self.source)
+        if hi is not None and v > hi:
+            raise InputError(self._f(key), v, allowed, self.source)
+        return float(v)
+
+    def integer(self, key, default=..., lo=None, hi=None):
+        v = self.get(key, default)
+        allowed = f"an integer in [{lo}, {hi}]"
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise InputError(self._f(key), v, allowed, self.source)
+        if (lo is not None and v < lo) or (hi is not None and v > hi):
+            raise InputError(self._f(key), v, allowed, self.source)
+        return int(v)
+
+    def boolean(self, key, default=...):
+        v = self.get(key, default)
+        if not isinstance(v, bool):
+            raise InputError(self._f(key), v, "true or false", self.source)
+        return v
+
+    def string(self, key, default=..., choices=None):
+        v = self.get(key, default)
+        if not isinstance(v, str) or (choices and v not in choices):
+            allowed = f"one of {', '.join(choices)}" if choices else "a string"
+            raise InputError(self._f(key), v, allowed, self.source)
+        return v
+
+    def pair(self, key, default=..., lo=None, unit=""):
+        v = self.get(key, default)
+        allowed = f"two numbers [x, y]{' in ' + unit if unit else ''}"
+        if lo is not None:
+            allowed += f", each > {lo}"
+        if (
+            not isinstance(v, (list, tuple))
+            or len(v) != 2
+            or any(isinstance(a, bool) or not isinstance(a, (int, float)) for a in v)
+            or any(not math.isfinite(a) for a in v)
+            or (lo is not None and any(a <= lo for a in v))
+        ):
+            raise InputError(self._f(key), v, allowed, self.source)
+        return (float(v[0]), float(v[1]))
+
+    def table(self, key, default=...):
+        v = self.get(key, default)
+        return _Reader(v, self._f(key), self.source)
+
+    def done(self) -> None:
+        extra = sorted(set(self.data) - self.used)
+        if extra:
+            raise InputError(
+                self._f(extra[0]),
+                self.data[extra[0]],
+                f"no such field; known fields: {', '.join(sorted(self.used))}",
+                self.source,
+            )
+
+
+def resolve_scenario_path(name_or_path: str | Path) -> Path:
+    """A scenario by file path or by bare name in ``scenarios/``."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" and p.exists():
+        return p
+    cand = SCENARIO_DIR / f"{name_or_path}.toml"
+    if cand.exists():
+        return cand
+    known = sorted(x.stem for x in SCENARIO_DIR.glob("*.toml"))
+    raise InputError("scenario", str(name_or_path), f"a .toml file or one of: {', '.join(known)}")
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load and validate a scenario file.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        A path to a ``.toml`` file or the bare name of a shipped scenario.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    InputError
+        On any missing, unknown or out-of-range field.
+    """
+    path = resolve_scenario_path(name_or_path)
+    src = str(path)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError("file", src, f"valid TOML ({exc})", src) from None
+    top = _Reader(raw, "", src)
+    sc = top.table("scenario")
+    name = sc.string("name")
+    description = sc.string("description", "")
+    machine = sc.string("machine")
+    Ts = sc.number("Ts", 1e-3, lo=1e-5, hi=0.1, unit="s")
+    paper = sc.get("paper_result", {})
+    if not isinstance(paper, dict):
+        raise InputError("scenario.paper_result", paper, "a table", src)
+    sc.done()
+
+    pt = top.table("path")
+    kind = pt.string("kind", choices=PATH_KINDS)
+    params = {k: v for k, v in pt.data.items() if k != "kind"}
+    pt.used |= set(params)
+    pt.done()
+
+    fd = top.table("feed")
+    feed = FeedSpec(
+        v_max=fd.pair("v_max", lo=0.0, unit="m/s"),
+        a_max=fd.pair("a_max", lo=0.0, unit="m/s^2"),
+        jerk_time=fd.number("jerk_time", None, lo=0.0, hi=1.0, lo_open=True, unit="s"),
+    )
+    fd.done()
+
+    tl = top.table("tolerance")
+    tol = ToleranceSpec(
+        eps_c=tl.number("eps_c", lo=0.0, hi=0.1, lo_open=True, unit="m"),
+        eps_x=tl.number("eps_x", lo=0.0, hi=0.1, lo_open=True, unit="m"),
+        eps_y=tl.number("eps_y", lo=0.0, hi=0.1, lo_open=True, unit="m"),
+        theta_max=tl.number("theta_max", None, lo=0.0, hi=0.1, lo_open=True, unit="rad"),
+    )
+    tl.done()
+    if tol.eps_x + tol.eps_y > tol.eps_c * (1 + 1e-12):
+        raise InputError(
+            "tolerance.eps_x + tolerance.eps_y",
+            tol.eps_x + tol.eps_y,
+            f"at most eps_c = {tol.eps_c} m (Lemma 1)",
+            src,
+        )
+
+    st = top.table("sets", {})
+    seg = st.table("segments", {})
+    d0 = SetSpec()
+    seg_lo = seg.number("lo", d0.seg_lo, lo=-10, hi=10, unit="m")
+    seg_hi = seg.number("hi", d0.seg_hi, lo=-10, hi=10, unit="m")
+    seg_count = seg.integer("count", d0.seg_count, lo=1, hi=200)
+    seg.done()
+    if seg_hi <= seg_lo:
+        raise InputError(
+            "sets.segments.hi", seg_hi, f"greater than sets.segments.lo = {seg_lo}", src
+        )
+    beam_margin = st.pair("beam_margin", list(d0.beam_margin), lo=-1e-300, unit="(N, N m)")
+    sets = SetSpec(
+        seg_lo=seg_lo,
+        seg_hi=seg_hi,
+        seg_count=seg_count,
+        theta_level=st.number("theta_level", d0.theta_level, lo=0.0, hi=0.1, lo_open=True,
+                              unit="rad"),
+        w_contract=st.number("w_contract", d0.w_contract, lo=0.0, hi=1e3, lo_open=True,
+                             unit="m/s^2"),
+        head_margin=st.number("head_margin", d0.head_margin, lo=0.0, hi=1e3, unit="m/s^2"),
+        beam_margin=beam_margin,
+        algorithm=st.string("algorithm", d0.algorithm, choices=ALGORITHMS),
+        grow_iterations=st.integer("grow_iterations", d0.grow_iterations, lo=0, hi=100),
+    )
+    st.done()
+
+    mp = top.table("mpc", {})
+    m0 = MPCSpec()
+    mpc = MPCSpec(
+        horizon=mp.integer("horizon", m0.horizon, lo=1, hi=200),
+        Q_x=mp.number("Q_x", m0.Q_x, lo=0.0, unit="1/m^2"),
+        R_x=mp.number("R_x", m0.R_x, lo=0.0, lo_open=True, unit="1/A^2"),
+        Q_y=mp.number("Q_y", m0.Q_y, lo=0.0, unit="1/m^2"),
+        R_y=mp.number("R_y", m0.R_y, lo=0.0, lo_open=True, unit="1/A^2"),
+        constrained=mp.boolean("constrained", m0.constrained),
+    )
+    mp.done()
+
+    pl = top.table("plant", {})
+    p0 = PlantSpec()
+    sub = pl.get("substeps", None)
+    bad_sub = isinstance(sub, bool) or not isinstance(sub, int) or not 1 <= sub <= 1000
+    if sub is not None and bad_sub:
+        raise InputError("plant.substeps", sub, "an integer in [1, 1000]", src)
+    plant = PlantSpec(
+        saturate=pl.boolean("saturate", p0.saturate),
+        quantise=pl.boolean("quantise", p0.quantise),
+        noise_std_m=pl.number("noise_std_m", p0.noise_std_m, lo=0.0, hi=1e-3, unit="m"),
+        input_delay_steps=pl.integer("input_delay_steps", p0.input_delay_steps, lo=0, hi=100),
+        substeps=sub,
+        seed=pl.integer("seed", p0.seed, lo=0, hi=2**63 - 1),
+    )
+    pl.done()
+    top.done()
+    return Scenario(
+        name=name,
+        description=description,
+        machine=machine,
+        Ts=Ts,
+        path=PathSpec(kind=kind, params=params),
+        feed=feed,
+        tolerance=tol,
+        sets=sets,
+        mpc=mpc,
+        plant=plant,
+        source_file=src,
+        paper_result=dict(paper),
+    )
