@@ -1,0 +1,461 @@
+"""High-fidelity nonlinear gantry plants, sampled with zero-order-hold inputs.
+
+One class, :class:`GantryPlant`, runs both machine kinds in Yuan's coordinates
+``q = (x_m, y_N, theta)`` with inputs ``u = (i_x, i_1, i_2)`` (Yuan's order; [A] for a
+``"yuan"`` machine, [N] for a ``"garcia"`` machine, whose force constants are 1):
+
+* ``kind = "yuan"``: Yuan's 3-DOF Lagrangian model Y(1)-(9) (rigid drive carriages), derived
+  symbolically in :mod:`mpc_gantry.plant_derivation`. The derived equations agree with the
+  printed Y(7)-(9) term by term once Y(5)-(6) are read with the exact drive velocities
+  ``y_i_dot = y_N_dot -/+ L cos(theta) theta_dot`` (``tests/test_plant.py``).
+* ``kind = "garcia"``: Garcia-Herreros's G(3)-(8) with Coulomb friction (guided drive carriages,
+  joint damping, M1 != M2, cg1 != cg2), written in Yuan's coordinates through
+  ``y_N = X``, ``theta = -Theta``, ``x_m = Y`` and inputs ``(F_Y, F_1, F_2)``. Use
+  :func:`garcia_from_yuan` / :func:`yuan_from_garcia` to move states to Garcia's coordinates.
+
+Coulomb friction ``f_c sign(v)`` is regularised as ``f_c tanh(v / v_s)`` with a velocity scale
+``v_s`` (``PlantOptions.coulomb_v_scale_mps``, default 1 mm/s). Below ``v_s`` the friction acts
+as a stiff viscous damper ``f_c / v_s`` (a creep of at most ``v_s`` under forces below the
+breakaway force) instead of exact sticking; its steepness bounds the integrator step, and
+:class:`GantryPlant` refuses step sizes for which RK4 would be unstable on it.
+
+The integrator is classical fixed-step RK4 with ``substeps`` steps per sample on plain-Python
+floats (``benchmarks/bench_plant.py`` measures cost and error against a 100x finer solution).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from mpc_gantry import plant_generated as _gen
+from mpc_gantry.errors import InputError
+from mpc_gantry.machines import GarciaParams, Machine, YuanParams
+
+#: RK4's stability interval on the negative real axis is about [-2.785, 0] and on the imaginary
+#: axis about [-2.83i, 2.83i]; keep h * |lambda| below this for every mode.
+RK4_STABILITY_LIMIT = 2.5
+
+
+@dataclass(frozen=True)
+class PlantOptions:
+    """Simulation options of :class:`GantryPlant`.
+
+    Attributes
+    ----------
+    substeps : int
+        RK4 steps per control sample. 2 keeps the error at Ts = 1 ms well below the 0.1 um
+        encoder step for both shipped machines (see ``benchmarks/bench_plant.py``).
+    saturate : bool
+        Clip each input to the machine's limit (``ix_max``, ``iy_max``).
+    quantise : bool
+        Round encoder readings to the nearest multiple of the encoder resolution.
+    noise_std_m : float
+        Standard deviation of white Gaussian noise added to each encoder reading before
+        quantisation [m].
+    input_delay_steps : int
+        The input given at step k is applied during sample k + input_delay_steps (zero input
+        before that).
+    seed : int or None
+        Seed of the noise generator.
+    coulomb : bool
+        Include Coulomb friction (only the Garcia machine has any).
+    coulomb_v_scale_mps : float
+        Velocity scale v_s of the ``tanh(v / v_s)`` regularisation of sign(v) [m/s].
+    """
+
+    substeps: int = 2
+    saturate: bool = True
+    quantise: bool = True
+    noise_std_m: float = 0.0
+    input_delay_steps: int = 0
+    seed: int | None = None
+    coulomb: bool = True
+    coulomb_v_scale_mps: float = 1e-3
+
+    def __post_init__(self) -> None:
+        if isinstance(self.substeps, bool) or not isinstance(self.substeps, int) or not (
+            1 <= self.substeps <= 10_000
+        ):
+            raise InputError("options.substeps", self.substeps, "an integer in [1, 10000]")
+        for name in ("saturate", "quantise", "coulomb"):
+            if not isinstance(getattr(self, name), bool):
+                raise InputError(f"options.{name}", getattr(self, name), "True or False")
+        if not _finite(self.noise_std_m) or self.noise_std_m < 0:
+            raise InputError("options.noise_std_m", self.noise_std_m, "a finite number >= 0 in m")
+        d = self.input_delay_steps
+        if isinstance(d, bool) or not isinstance(d, int) or not (0 <= d <= 1000):
+            raise InputError("options.input_delay_steps", d, "an integer in [0, 1000]")
+        seed = self.seed
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
+            raise InputError("options.seed", self.seed, "None or an integer")
+        v = self.coulomb_v_scale_mps
+        if not _finite(v) or not (0 < v <= 1.0):
+            raise InputError("options.coulomb_v_scale_mps", v, "a number in (0, 1] m/s")
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """Encoder readings after one sample, with the true values for logging.
+
+    Attributes
+    ----------
+    t : float
+        Time of the reading [s].
+    x_m, y_1, y_2 : float
+        Head encoder and drive encoders as read (noisy, quantised) [m].
+    x_m_true, y_1_true, y_2_true : float
+        The exact positions ``x_m``, ``y_N -/+ L sin(theta)`` [m].
+    """
+
+    t: float
+    x_m: float
+    y_1: float
+    y_2: float
+    x_m_true: float
+    y_1_true: float
+    y_2_true: float
+
+    def as_array(self) -> np.ndarray:
+        """Readings ``(x_m, y_1, y_2)`` [m]."""
+        return np.array([self.x_m, self.y_1, self.y_2])
+
+
+def _finite(v: object) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(float(v))
+
+
+def plant_parameters(machine: Machine) -> dict[str, float]:
+    """Parameters of the Yuan-coordinate model (``plant_derivation.PARAM_NAMES``) [SI].
+
+    Parameters
+    ----------
+    machine : Machine
+
+    Returns
+    -------
+    dict of str to float
+    """
+    p = machine.params
+    if isinstance(p, YuanParams):
+        return dict(Me=p.Me, M1=p.M1, M2=p.M2, Mn=p.Mn, I_N=p.I_N, J_h=0.0, L=p.L, d=p.d,
+                    b_x=p.b_x, b_y1=p.b_y, b_y2=p.b_y, c_theta=0.0, k_r=p.k_r, k_s=p.k_s,
+                    k_x=p.k_x, k_y=p.k_y, f_cx=0.0, f_c1=0.0, f_c2=0.0)
+    if isinstance(p, GarciaParams):
+        return dict(Me=p.m_h, M1=p.m_1, M2=p.m_2, Mn=p.m_b, I_N=p.J_b, J_h=p.J_h, L=p.L_b / 2,
+                    d=p.d, b_x=p.c_y, b_y1=p.c_g1, b_y2=p.c_g2, c_theta=p.c_b1 + p.c_b2,
+                    k_r=(p.k_b1 + p.k_b2) / 2, k_s=0.0, k_x=1.0, k_y=1.0, f_cx=p.c_cy,
+                    f_c1=p.c_c1, f_c2=p.c_c2)
+    raise InputError("machine.kind", machine.kind, "'yuan' or 'garcia'", machine.source_file)
+
+
+def garcia_from_yuan(q: Sequence[float], qd: Sequence[float] | None = None):
+    """Yuan's ``(x_m, y_N, theta)`` to Garcia's ``(X, Theta, Y)``: X = y_N, Theta = -theta, Y = x_m.
+
+    Parameters
+    ----------
+    q : sequence of 3 floats
+        Yuan coordinates [m, m, rad].
+    qd : sequence of 3 floats, optional
+        Their rates [m/s, m/s, rad/s].
+
+    Returns
+    -------
+    numpy.ndarray or tuple of numpy.ndarray
+        Garcia coordinates (and rates if ``qd`` was given).
+    """
+    qg = np.array([q[1], -q[2], q[0]], dtype=float)
+    if qd is None:
+        return qg
+    return qg, np.array([qd[1], -qd[2], qd[0]], dtype=float)
+
+
+def yuan_from_garcia(qg: Sequence[float], qgd: Sequence[float] | None = None):
+    """Garcia's ``(X, Theta, Y)`` to Yuan's ``(x_m, y_N, theta)`` (inverse of garcia_from_yuan)."""
+    q = np.array([qg[2], qg[0], -qg[1]], dtype=float)
+    if qgd is None:
+        return q
+    return q, np.array([qgd[2], qgd[0], -qgd[1]], dtype=float)
+
+
+def garcia_inputs_from_yuan(u: Sequence[float]) -> np.ndarray:
+    """Yuan-order inputs ``(F_Y, F_1, F_2)`` to Garcia's order ``(F_1, F_2, F_Y)`` [N]."""
+    return np.array([u[1], u[2], u[0]], dtype=float)
+
+
+def yuan_inputs_from_garcia(ug: Sequence[float]) -> np.ndarray:
+    """Garcia-order inputs ``(F_1, F_2, F_Y)`` to Yuan's order ``(F_Y, F_1, F_2)`` [N]."""
+    return np.array([ug[2], ug[0], ug[1]], dtype=float)
+
+
+class GantryPlant:
+    """Nonlinear gantry sampled at Ts with zero-order-hold inputs.
+
+    Parameters
+    ----------
+    machine : Machine
+        A loaded machine (kind ``"yuan"`` or ``"garcia"``).
+    Ts : float
+        Sampling period [s].
+    options : PlantOptions
+        Integrator and measurement options.
+
+    Raises
+    ------
+    InputError
+        For a bad Ts, or a substep count for which RK4 would be unstable on the stiffest mode
+        (including the slope f_c / v_s of the regularised Coulomb friction).
+    """
+
+    def __init__(self, machine: Machine, Ts: float, options: PlantOptions | None = None):
+        if not _finite(Ts) or not (0 < Ts <= 0.1):
+            raise InputError("Ts", Ts, "a sampling period in (0, 0.1] s")
+        options = PlantOptions() if options is None else options
+        if not isinstance(options, PlantOptions):
+            raise InputError("options", options, "a PlantOptions")
+        self.machine = machine
+        self.Ts = float(Ts)
+        self.options = options
+        self.cp = machine.control_params()
+        self.params = plant_parameters(machine)
+        if not options.coulomb:
+            self.params.update(f_cx=0.0, f_c1=0.0, f_c2=0.0)
+        drives = "rigid" if machine.kind == "yuan" else "guided"
+        self._fns = getattr(_gen, f"make_{drives}")(
+            *(self.params[n] for n in _gen.PARAM_NAMES), options.coulomb_v_scale_mps
+        )
+        self._acc = self._fns["accelerations"]
+        self._h = self.Ts / options.substeps
+        self._L = self.params["L"]
+        self._d = self.params["d"]
+        self._umax = (self.cp.ix_max, self.cp.iy_max, self.cp.iy_max)
+        self._rng = np.random.default_rng(options.seed)
+        self.max_stable_rate = self._max_rate()
+        if self._h * self.max_stable_rate > RK4_STABILITY_LIMIT:
+            need = math.ceil(self.Ts * self.max_stable_rate / RK4_STABILITY_LIMIT)
+            raise InputError(
+                "options.substeps", options.substeps,
+                f">= {need} at Ts = {self.Ts:g} s (stiffest mode |lambda| = "
+                f"{self.max_stable_rate:.4g} 1/s, RK4 needs h |lambda| <= {RK4_STABILITY_LIMIT})",
+            )
+        self.reset((0.0, 0.0, 0.0))
+
+    # ------------------------------------------------------------------ state
+    def reset(self, q0: Sequence[float], qd0: Sequence[float] | None = None) -> None:
+        """Set the state (Yuan coordinates, SI), time 0, and clear the delay line.
+
+        Parameters
+        ----------
+        q0 : sequence of 3 floats
+            ``(x_m, y_N, theta)`` [m, m, rad].
+        qd0 : sequence of 3 floats, optional
+            Rates [m/s, m/s, rad/s]; zero by default.
+        """
+        q = self._vec3("q0", q0)
+        qd = (0.0, 0.0, 0.0) if qd0 is None else self._vec3("qd0", qd0)
+        self._s = [*q, *qd]
+        self._t = 0.0
+        self._k = 0
+        self._delay: deque[tuple[float, float, float]] = deque(
+            [(0.0, 0.0, 0.0)] * self.options.input_delay_steps
+        )
+        self._u_applied = (0.0, 0.0, 0.0)
+
+    @staticmethod
+    def _vec3(field: str, v: Sequence[float]) -> tuple[float, float, float]:
+        try:
+            vals = tuple(float(x) for x in v)
+        except (TypeError, ValueError) as exc:
+            raise InputError(field, v, "3 finite numbers") from exc
+        if len(vals) != 3 or not all(math.isfinite(x) for x in vals):
+            raise InputError(field, v, "3 finite numbers")
+        return vals  # type: ignore[return-value]
+
+    @property
+    def q(self) -> np.ndarray:
+        """Generalised coordinates ``(x_m, y_N, theta)`` [m, m, rad]."""
+        return np.array(self._s[:3])
+
+    @property
+    def qd(self) -> np.ndarray:
+        """Rates ``(x_m_dot, y_N_dot, theta_dot)`` [m/s, m/s, rad/s]."""
+        return np.array(self._s[3:])
+
+    @property
+    def state(self) -> np.ndarray:
+        """``(q, qd)``, shape (6,)."""
+        return np.array(self._s)
+
+    @property
+    def t(self) -> float:
+        """Simulated time [s]."""
+        return self._t
+
+    def applied_input(self) -> np.ndarray:
+        """Input applied during the last step (after saturation and delay) [A] or [N]."""
+        return np.array(self._u_applied)
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, u: Sequence[float]) -> Measurement:
+        """Advance one sample Ts with input u held constant.
+
+        Parameters
+        ----------
+        u : sequence of 3 floats
+            ``(i_x, i_1, i_2)`` [A] (Garcia machine: ``(F_Y, F_1, F_2)`` [N]).
+
+        Returns
+        -------
+        Measurement
+            The encoder readings at the end of the sample.
+        """
+        ux, u1, u2 = self._vec3("u", u)
+        if self.options.saturate:
+            mx, my, _ = self._umax
+            ux = min(max(ux, -mx), mx)
+            u1 = min(max(u1, -my), my)
+            u2 = min(max(u2, -my), my)
+        if self.options.input_delay_steps:
+            self._delay.append((ux, u1, u2))
+            ux, u1, u2 = self._delay.popleft()
+        self._u_applied = (ux, u1, u2)
+        self._integrate(ux, u1, u2, self.options.substeps)
+        self._k += 1
+        self._t = self._k * self.Ts
+        return self.measure()
+
+    def _integrate(self, ux: float, u1: float, u2: float, n: int) -> None:
+        f = self._acc
+        h = self._h
+        h2 = 0.5 * h
+        h6 = h / 6.0
+        x, y, th, xd, yd, thd = self._s
+        for _ in range(n):
+            a1, b1, c1 = f(x, y, th, xd, yd, thd, ux, u1, u2)
+            xd2, yd2, thd2 = xd + h2 * a1, yd + h2 * b1, thd + h2 * c1
+            a2, b2, c2 = f(x + h2 * xd, y + h2 * yd, th + h2 * thd, xd2, yd2, thd2, ux, u1, u2)
+            xd3, yd3, thd3 = xd + h2 * a2, yd + h2 * b2, thd + h2 * c2
+            a3, b3, c3 = f(x + h2 * xd2, y + h2 * yd2, th + h2 * thd2, xd3, yd3, thd3, ux, u1, u2)
+            xd4, yd4, thd4 = xd + h * a3, yd + h * b3, thd + h * c3
+            a4, b4, c4 = f(x + h * xd3, y + h * yd3, th + h * thd3, xd4, yd4, thd4, ux, u1, u2)
+            x += h6 * (xd + 2.0 * (xd2 + xd3) + xd4)
+            y += h6 * (yd + 2.0 * (yd2 + yd3) + yd4)
+            th += h6 * (thd + 2.0 * (thd2 + thd3) + thd4)
+            xd += h6 * (a1 + 2.0 * (a2 + a3) + a4)
+            yd += h6 * (b1 + 2.0 * (b2 + b3) + b4)
+            thd += h6 * (c1 + 2.0 * (c2 + c3) + c4)
+        self._s = [x, y, th, xd, yd, thd]
+
+    def measure(self) -> Measurement:
+        """Read the encoders now (fresh noise on every call).
+
+        Returns
+        -------
+        Measurement
+        """
+        x, y, th = self._s[:3]
+        s = self._L * math.sin(th)
+        true = (x, y - s, y + s)
+        read = true
+        if self.options.noise_std_m > 0:
+            noise = self._rng.normal(0.0, self.options.noise_std_m, 3)
+            read = tuple(v + float(n) for v, n in zip(read, noise, strict=True))
+        if self.options.quantise:
+            e = self.cp.encoder_m
+            read = tuple(round(v / e) * e for v in read)
+        return Measurement(self._t, *read, *true)
+
+    # ------------------------------------------------------------------ model access
+    def end_effector(self, q: Sequence[float] | None = None) -> tuple[float, float]:
+        """Exact head position P_e of Y section II.
+
+        Parameters
+        ----------
+        q : sequence of 3 floats, optional
+            ``(x_m, y_N, theta)``; the current state by default.
+
+        Returns
+        -------
+        (x_e, y_e) : tuple of float
+            ``(x_m cos(theta) + d sin(theta), y_N + x_m sin(theta) - d cos(theta))`` [m].
+        """
+        x, y, th = self._s[:3] if q is None else self._vec3("q", q)
+        c, s = math.cos(th), math.sin(th)
+        return x * c + self._d * s, y + x * s - self._d * c
+
+    def mass_matrix(self, q: Sequence[float]) -> np.ndarray:
+        """Mass matrix M(q), 3x3 [kg, kg m, kg m^2]."""
+        m00, m01, m02, m11, m12, m22 = self._fns["mass_matrix"](*self._vec3("q", q))
+        return np.array([[m00, m01, m02], [m01, m11, m12], [m02, m12, m22]])
+
+    def accelerations(self, q: Sequence[float], qd: Sequence[float],
+                      u: Sequence[float]) -> np.ndarray:
+        """``q_dd`` of the nonlinear model (no saturation or delay applied).
+
+        Parameters
+        ----------
+        q, qd : sequence of 3 floats
+            State [m, m, rad] and rates [m/s, m/s, rad/s].
+        u : sequence of 3 floats
+            Inputs [A] (or [N]).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(x_m_dd, y_N_dd, theta_dd)`` [m/s^2, m/s^2, rad/s^2].
+        """
+        return np.array(self._acc(*self._vec3("q", q), *self._vec3("qd", qd),
+                                  *self._vec3("u", u)))
+
+    def generalised_forces(self, q: Sequence[float], qd: Sequence[float],
+                           u: Sequence[float]) -> np.ndarray:
+        """Non-conservative generalised forces Q (inputs and friction) [N, N, N m]."""
+        return np.array(self._fns["generalised_forces"](
+            *self._vec3("q", q), *self._vec3("qd", qd), *self._vec3("u", u)))
+
+    def energy(self, q: Sequence[float], qd: Sequence[float]) -> float:
+        """Mechanical energy ``qd^T M(q) qd / 2 + P(q)`` [J]."""
+        qd_ = np.asarray(self._vec3("qd", qd))
+        return float(0.5 * qd_ @ self.mass_matrix(q) @ qd_ + self._fns["potential"](*q))
+
+    def linearise(self, x_bar_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Linear model ``M q_dd + C q_d + K q = B u`` at ``q = (x_bar_m, 0, 0)``, at rest.
+
+        Viscous friction only (Coulomb friction is excluded), Yuan coordinates and input order.
+
+        Parameters
+        ----------
+        x_bar_m : float
+            Head operating point [m].
+
+        Returns
+        -------
+        M, C, K, B : numpy.ndarray
+            3x3 each [SI].
+        """
+        if not _finite(x_bar_m):
+            raise InputError("x_bar_m", x_bar_m, "a finite number in m")
+        return tuple(np.array(a) for a in self._fns["linear"](float(x_bar_m)))  # type: ignore
+
+    def _max_rate(self) -> float:
+        """Largest |eigenvalue| [1/s] of the linearised dynamics over the head travel.
+
+        The Coulomb regularisation enters with its steepest slope f_c / v_s at zero velocity.
+        """
+        (x_lo, x_hi), _ = self.machine.travel()
+        L = self._L
+        vs = self.options.coulomb_v_scale_mps
+        jac = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, -L], [0.0, 1.0, L]])
+        fc = np.diag([self.params["f_cx"], self.params["f_c1"], self.params["f_c2"]]) / vs
+        Cc = jac.T @ fc @ jac
+        worst = 0.0
+        for xb in np.linspace(x_lo, x_hi, 5):
+            M, C, K, _B = self.linearise(float(xb))
+            Minv = np.linalg.inv(M)
+            A = np.block([[np.zeros((3, 3)), np.eye(3)], [-Minv @ K, -Minv @ (C + Cc)]])
+            worst = max(worst, float(np.max(np.abs(np.linalg.eigvals(A)))))
+        return worst
