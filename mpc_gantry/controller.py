@@ -1,0 +1,162 @@
+"""The bounded-error controller: the head-axis MPC, then the beam-axes MPC with the head's force as
+a known input, both constrained at step 1 by their verified invariant sets.
+
+Order within a step (DESIGN sections 5 and 7): the head MPC solves first; its first input fixes the
+head force ``f_x = kx i_x - bx x_dot_m`` exactly, which the beam MPC receives as a known input at
+step 1 (later steps use the head's plan). After the plant step the controller measures the one-step
+residual of each axis' discrete model and reports its utilisation of the set ``W`` it was certified
+for: above 1 the guarantee does not cover that step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mpc_gantry.models import MM_S, UM, beam_residual, beam_state, head_residual, head_state
+from mpc_gantry.mpc import AxisModel as MPCModel
+from mpc_gantry.mpc import AxisMPC, MPCSettings
+from mpc_gantry.safety import MixedConstraints
+from mpc_gantry.setbank import SetPair
+
+
+def _mpc_models(axis_set, H: np.ndarray) -> list[MPCModel]:
+    pb = axis_set.problem
+    return [
+        MPCModel(F=m.F, G=m.G, E_a=m.E_a, E_w=m.E_w, W_A=r.W_A, W_b=r.W_b, H=H)
+        for m, r in zip(pb.models, pb.residuals, strict=True)
+    ]
+
+
+def _mixed(axis_set) -> list[MixedConstraints] | None:
+    out = []
+    for s in axis_set.problem.systems:
+        if s.Y_b.size == 0:
+            return None
+        out.append(MixedConstraints(Y_z=s.Y_z, Y_u=s.Y_u, Y_a=s.Y_a, Y_b=s.Y_b))
+    return out
+
+
+class BoundedErrorMPC:
+    """Per-axis MPCs Y(22)/Y(24) on OSQP with the invariant-set constraints of a :class:`SetPair`.
+
+    Parameters
+    ----------
+    pair : SetPair
+        The verified sets (and the models and disturbance sets they were computed for).
+    machine : Machine
+    mpc_spec : MPCSpec
+        Horizon and the SI weights of the scenario (converted here to the scaled units).
+    constrained : bool
+        ``False`` gives the comparison MPC with the same cost but no set constraints.
+    """
+
+    def __init__(self, pair: SetPair, machine, mpc_spec, constrained: bool = True):
+        self.pair = pair
+        self.cp = machine.control_params()
+        self.constrained = constrained
+        self.name = "bounded-error MPC" if constrained else "MPC without sets"
+        N = mpc_spec.horizon
+        # Weights: Q in 1/m^2 on errors in um -> Q * um^2; R in 1/A^2 unchanged.
+        hx = np.array([[1.0, 0.0, 0.0]])
+        hy = np.array([[1.0, 0.0, 0.0, 0.0, 0.0]])
+        set_x = MPCSettings(N=N, Q=mpc_spec.Q_x * UM**2, R=mpc_spec.R_x, constrain_sets=constrained)
+        set_y = MPCSettings(N=N, Q=mpc_spec.Q_y * UM**2, R=mpc_spec.R_y, constrain_sets=constrained)
+        U_x = (np.array([[1.0], [-1.0]]), np.full(2, self.cp.ix_max))
+        U_y = (np.vstack([np.eye(2), -np.eye(2)]), np.full(4, self.cp.iy_max))
+        h, b = pair.head, pair.beam
+        self.mpc_x = AxisMPC(
+            _mpc_models(h, hx), (h.A, h.b), (h.problem.C_A, h.problem.C_b), U_x, set_x,
+            Y=_mixed(h),
+        )
+        self.mpc_y = AxisMPC(
+            _mpc_models(b, hy), (b.A, b.b), (b.problem.C_A, b.problem.C_b), U_y, set_y,
+            Y=_mixed(b),
+        )
+        self.N = N
+        self.grid = pair.grid
+
+    def reset(self, traj, machine) -> None:
+        """Prepare for a run along ``traj``."""
+        self.traj = traj
+        self.mpc_x.reset()
+        self.mpc_y.reset()
+        K = traj.p.shape[0]
+        # known-input previews padded with rest at the end
+        pad = self.N + 1
+        self.a_x = np.concatenate([traj.a[:, 0], np.zeros(pad)])
+        self.a_y = np.concatenate([traj.a[:, 1], np.zeros(pad)])
+        self._last = None
+        self.K = K
+
+    def control(self, fb) -> tuple[np.ndarray, dict]:
+        """Inputs ``(i_x, i_1, i_2)`` [A] for feedback ``fb`` and what happened."""
+        k = fb.k
+        cp, traj, N = self.cp, self.traj, self.N
+        xd, yd = traj.p[k]
+        vx, vy = traj.v[k]
+        zx = head_state(xd, vx, fb.x_m, fb.x_dot_m)
+        rx = self.mpc_x.step(zx, self.a_x[k : k + N])
+        ix = float(rx.u[0])
+        f0 = cp.kx * ix - cp.bx * fb.x_dot_m
+        # head force preview from the head plan (held at f0 where the plan is unavailable)
+        f_prev = np.full(N, f0)
+        if np.all(np.isfinite(rx.u_plan)) and np.all(np.isfinite(rx.z_pred)):
+            f_prev[1:] = cp.kx * rx.u_plan[1:, 0] - cp.bx * rx.z_pred[1:N, 1] * MM_S
+        f_bar = self.pair.beam.problem.info["f_bar_N"]
+        f_prev = np.clip(f_prev, -f_bar, f_bar)
+        a_prev_y = np.column_stack([self.a_y[k : k + N], f_prev])
+        seg = self.grid.segment_of(fb.x_m)
+        zy = beam_state(yd, vy, fb.y_N, fb.y_dot_N, fb.theta, fb.theta_dot, cp.d)
+        ry = self.mpc_y.step(zy, a_prev_y, segment=seg)
+        u = np.array([ix, float(ry.u[0]), float(ry.u[1])])
+        events = []
+        for ax, r in (("x", rx), ("y", ry)):
+            if r.recovery:
+                events.append(f"step {k}: {ax}-axis recovery law (no safe input: state left set)")
+            if r.fallback:
+                events.append(f"step {k}: {ax}-axis solver failed ({r.status}); fallback input")
+        in_x = self.pair.head.contains(zx)
+        in_y = self.pair.beam.contains(zy)
+        if not in_x:
+            events.append(f"step {k}: head state outside its set")
+        if not in_y:
+            events.append(f"step {k}: beam state outside its set")
+        self._last = (fb, ix, u[1:].copy(), f0, seg)
+        info = {
+            "in_set_x": in_x,
+            "in_set_y": in_y,
+            "segment": seg,
+            "solve_time_x": rx.solve_time_s,
+            "solve_time_y": ry.solve_time_s,
+            "iter_x": rx.iterations,
+            "iter_y": ry.iterations,
+            "corrected_x": rx.corrected,
+            "corrected_y": ry.corrected,
+            "recovery_x": rx.recovery,
+            "recovery_y": ry.recovery,
+            "margin_x": rx.step1_margin,
+            "margin_y": ry.step1_margin,
+            "f_x": f0,
+            "events": events,
+        }
+        return u, info
+
+    def observe(self, fb_next) -> dict:
+        """Residual utilisation of the step just taken."""
+        fb, ix, iy, f0, seg = self._last
+        hx = self.pair.head.problem
+        mx = hx.models[0]
+        r_x = head_residual(mx, [fb.x_m, fb.x_dot_m], [ix], [fb_next.x_m, fb_next.x_dot_m])
+        util_x = hx.residuals[0].utilisation(r_x)
+        hy = self.pair.beam.problem
+        my = hy.models[seg]
+        xi = [fb.y_N, fb.y_dot_N, fb.theta, fb.theta_dot]
+        xi1 = [fb_next.y_N, fb_next.y_dot_N, fb_next.theta, fb_next.theta_dot]
+        r_y = beam_residual(my, xi, iy, f0, xi1)
+        util_y = hy.residuals[seg].utilisation(r_y)
+        events = []
+        if util_x > 1.0:
+            events.append(f"step {fb.k}: head residual {util_x:.2f} x W (outside the certified W)")
+        if util_y > 1.0:
+            events.append(f"step {fb.k}: beam residual {util_y:.2f} x W (outside the certified W)")
+        return {"util_x": util_x, "util_y": util_y, "events": events}
