@@ -352,7 +352,8 @@ def clip_polygon(V: NDArray, normals: NDArray, offsets: NDArray) -> NDArray:
             j = (i + 1) % k
             if inside[i]:
                 out.append(V[i])
-            if inside[i] != inside[j]:
+            # Strict sign change only: a vertex exactly on the line is kept once, not twice.
+            if (s[i] < 0.0 < s[j]) or (s[j] < 0.0 < s[i]):
                 t = s[i] / (s[i] - s[j])
                 out.append(V[i] + t * (V[j] - V[i]))
         V = np.asarray(out)
@@ -448,15 +449,25 @@ class SafetyFilter:
         U = rows.kind == KIND_INPUT
         m = rows.m
         # Bounding box of U (needed to start the polygon clipping and the 1-D recovery search).
-        lo = np.empty(m)
-        hi = np.empty(m)
-        for j in range(m):
+        lo = np.full(m, -np.inf)
+        hi = np.full(m, np.inf)
+        DU, dU = rows.D_u[U], rows.d0[U]
+        axis_rows = np.all(np.count_nonzero(DU, axis=1) == 1) if DU.size else False
+        if axis_rows:
+            # Axis-aligned rows: the bounding box is the box itself (closed form).
+            for row, rhs in zip(DU, dU, strict=True):
+                j = int(np.flatnonzero(row)[0])
+                if row[j] > 0:
+                    hi[j] = min(hi[j], rhs / row[j])
+                else:
+                    lo[j] = max(lo[j], rhs / row[j])
+            if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo <= hi)):
+                raise InputError("U", "unbounded or empty box", "a bounded, nonempty input set")
+        for j in range(m) if not axis_rows else ():
             for sgn, store in ((1.0, lo), (-1.0, hi)):
                 c = np.zeros(m)
                 c[j] = sgn
-                res = linprog(
-                    c, A_ub=rows.D_u[U], b_ub=rows.d0[U], bounds=[(None, None)] * m, method="highs"
-                )
+                res = linprog(c, A_ub=DU, b_ub=dU, bounds=[(None, None)] * m, method="highs")
                 if res.status != 0:
                     raise InputError(
                         "U", f"LP status {res.status}", "a bounded, nonempty input set"
@@ -602,13 +613,16 @@ class SafetyFilter:
         res = linprog(c, A_ub=A_ub, b_ub=b_ub, bounds=[(None, None)] * (m + 1), method="highs")
         if res.status != 0:
             return np.clip(u_ref, self.u_lo, self.u_hi)
-        t_star = float(res.x[-1])
-        pad = 1e-7 * (1.0 + abs(t_star))  # HiGHS feasibility tolerance is ~1e-7
+        u_lp = res.x[:m]
+        # The violation evaluated at the LP's input is achievable by construction (no LP
+        # tolerance enters), and exceeds the true minimum only by HiGHS's optimality error.
+        t_star = float(np.max(D[V] @ u_lp - r[V]))
+        pad = 1e-12 * (1.0 + abs(t_star) + float(np.max(np.abs(r[V]))))
         r2 = r.copy()
         r2[V] = r[V] + max(t_star, 0.0) + pad
         S = self._safe_set_from_rhs(r2)
         if S.shape[0] == 0:
-            return res.x[:m].copy()
+            return u_lp.copy()
         if np.all(D @ u_ref <= r2):
             return u_ref.copy()
         return self._project(u_ref, S)
