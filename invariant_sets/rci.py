@@ -1,0 +1,526 @@
+"""Robust control invariant (RCI) set algorithms for the ∀a ∃u ∀w game with a reference domain.
+
+A set ``R = C ∩ P`` with ``P = {z : A z <= b}`` is RCI for a list of models when, for every model,
+every ``z ∈ C ∩ P`` and every ``a`` in the known-input box there is ``u ∈ U`` with
+``(z, u, a) ∈ Y`` and ``F z + G u + E_a a + E_w w ∈ P`` for all ``w ∈ W``, and ``C ∩ P ⊆ S``.
+``C`` (the reference domain) is not made robust: the reference generator keeps the reference part
+of the state in ``C`` by construction, so only ``P`` has to be reached (DESIGN section 4).
+
+Three algorithms, each returning an :class:`RCIResult`:
+
+* :func:`max_rci` — outside-in: ``P0 = S``, ``P <- P ∩ Pre_box(P)`` simplified on ``C``, exact
+  termination ``C ∩ P ⊆ Pre_box(P)``; RCI only once converged.
+* :func:`rpi_inner` — the robust positively invariant set of the closed loop
+  ``u = K z + K_a a``; no projection; finitely determined on ``C``.
+* :func:`grow_rci` — inside-out growth ``K <- S ∩ Pre_box(K)`` from an RCI seed; every returned
+  iterate is checked to be RCI (see its docstring for why the check is needed with ``C``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+
+from .polytope import Polytope, _irredundant_rows
+from .pre import pre_box
+from .system import LinearSystem, as_system_list
+from .tolerances import CERT_MARGIN, EMPTY_TOL, REDUNDANCY_TOL
+
+STATUSES = ("converged", "stopped", "empty", "unbounded", "cap_reached", "error")
+
+
+@dataclass(frozen=True)
+class RCIResult:
+    """Outcome of an RCI computation.
+
+    Attributes
+    ----------
+    P : Polytope
+        The robust part of the set (``A z <= b``); the canonical empty polytope when empty.
+    C : Polytope
+        The reference domain (whole space when none was given).
+    status : str
+        "converged", "stopped" (inside-out growth stopped early: still RCI), "empty",
+        "unbounded", "cap_reached" (outside-in iteration hit its cap: NOT RCI) or "error".
+    rci : bool
+        Whether the algorithm's own argument makes ``C ∩ P`` RCI. Check with
+        :func:`invariant_sets.verify_rci` independently before relying on it.
+    message : str
+        Human-readable explanation.
+    iterations : int
+        Iterations performed.
+    facets : tuple of int
+        Number of rows of ``P`` after each iteration (index 0 = initial set).
+    wall_time_s : float
+        Wall-clock time in seconds.
+    algorithm : str
+        "max_rci", "rpi_inner" or "grow_rci".
+    info : dict
+        Algorithm-specific details (gains, margins, per-iteration certification flags).
+    """
+
+    P: Polytope
+    C: Polytope
+    status: str
+    rci: bool
+    message: str
+    iterations: int
+    facets: tuple[int, ...]
+    wall_time_s: float
+    algorithm: str
+    info: dict = field(default_factory=dict)
+
+    @property
+    def set(self) -> Polytope:
+        """``C ∩ P`` as one polytope."""
+        return self.P.intersect(self.C)
+
+
+# ---------------------------------------------------------------------- gains
+def lqr_gain(
+    F: np.ndarray, G: np.ndarray, Q: np.ndarray, R: np.ndarray, discount: float = 1.0
+) -> np.ndarray:
+    """Discrete-time LQR gain ``K`` for ``u = K z`` (note the sign: ``F + G K`` is the loop).
+
+    Reference states (e.g. ``v_ref``, driven only by the known input) are uncontrollable modes on
+    the unit circle, for which the Riccati equation has no stabilising solution. Pass
+    ``discount < 1`` (e.g. 0.999) to solve the discounted problem ``Σ γ^t (zᵀQz + uᵀRu)``, i.e. the
+    DARE for ``(√γ F, √γ G)``: it has a solution, and its ``K`` also contains the (discounted
+    optimal) feedforward of those reference states.
+
+    Parameters
+    ----------
+    F, G : arrays (n, n), (n, m)
+        Model (caller units).
+    Q, R : arrays (n, n), (m, m)
+        State and input weights (symmetric, ``Q >= 0``, ``R > 0``).
+
+    discount : float
+        Discount factor ``γ`` in (0, 1].
+
+    Returns
+    -------
+    ndarray (m, n)
+        ``K = -(R + Gᵀ X G)⁻¹ Gᵀ X F`` with ``X`` from :func:`scipy.linalg.solve_discrete_are`
+        (on the discounted matrices).
+    """
+    F = np.asarray(F, float)
+    G = np.asarray(G, float)
+    Q = np.atleast_2d(np.asarray(Q, float))
+    R = np.atleast_2d(np.asarray(R, float))
+    n, m = G.shape
+    if not 0.0 < discount <= 1.0:
+        raise ValueError(f"discount: got {discount}; allowed: a number in (0, 1]")
+    F = F * np.sqrt(discount)
+    G = G * np.sqrt(discount)
+    if F.shape != (n, n):
+        raise ValueError(f"F: got shape {F.shape}; allowed: ({n}, {n}) to match G")
+    if Q.shape != (n, n) or not np.allclose(Q, Q.T):
+        raise ValueError(f"Q: got shape {Q.shape}; allowed: a symmetric ({n}, {n}) matrix")
+    if R.shape != (m, m) or np.any(np.linalg.eigvalsh((R + R.T) / 2) <= 0):
+        raise ValueError(f"R: got {R}; allowed: a symmetric positive definite ({m}, {m}) matrix")
+    try:
+        X = scipy.linalg.solve_discrete_are(F, G, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise ValueError(
+            f"F, G: the Riccati equation has no stabilising solution ({exc}); allowed: a "
+            "stabilisable pair (F, G) and Q detectable, or discount < 1 for reference states"
+        ) from exc
+    return -np.linalg.solve(R + G.T @ X @ G, G.T @ X @ F)
+
+
+def feedforward_gain(
+    F: np.ndarray,
+    G: np.ndarray,
+    E_a: np.ndarray,
+    K: np.ndarray,
+    Q: np.ndarray | None = None,
+    horizon: int = 200,
+) -> np.ndarray:
+    """Known-input feedforward ``K_a`` minimising the weighted response to a unit impulse in ``a``.
+
+    Minimises ``Σ_{t<horizon} ||Q^{1/2} (F+GK)^t (E_a + G K_a)||_F²`` (closed form, least
+    squares), a generic choice when the caller has none from physics.
+    """
+    A_cl = np.asarray(F, float) + np.asarray(G, float) @ np.asarray(K, float)
+    n = A_cl.shape[0]
+    Qm = np.eye(n) if Q is None else np.asarray(Q, float)
+    X = np.zeros((n, n))
+    M = np.eye(n)
+    for _ in range(int(horizon)):
+        X += M.T @ Qm @ M
+        M = A_cl @ M
+    G = np.asarray(G, float)
+    return -np.linalg.lstsq(G.T @ X @ G, G.T @ X @ np.asarray(E_a, float), rcond=None)[0]
+
+
+# ---------------------------------------------------------------------- helpers
+def _check_common(systems, S, C):
+    models = as_system_list(systems)
+    n = models[0].n
+    if not isinstance(S, Polytope) or S.n != n:
+        raise ValueError(f"S: got {S!r}; allowed: a Polytope of dimension {n}")
+    if C is None:
+        C = Polytope.full_space(n)
+    if not isinstance(C, Polytope) or C.n != n:
+        raise ValueError(f"C: got {C!r}; allowed: a Polytope of dimension {n} or None")
+    return models, n, C
+
+
+def _box_support(M: np.ndarray, a_max: np.ndarray) -> np.ndarray:
+    if M.shape[1] == 0:
+        return np.zeros(M.shape[0])
+    return np.abs(M) @ a_max
+
+
+def _support_on(A_ctx: np.ndarray, b_ctx: np.ndarray, D: np.ndarray) -> np.ndarray:
+    """max of each row of D over {A_ctx x <= b_ctx} (inf when unbounded)."""
+    poly = Polytope(A_ctx, b_ctx, n=D.shape[1])
+    return poly.support(D)
+
+
+def _bounded_on(P: Polytope, C: Polytope) -> bool:
+    return P.intersect(C).is_bounded()
+
+
+def _empty_on(P: Polytope, C: Polytope) -> bool:
+    return P.intersect(C).is_empty(tol=EMPTY_TOL)
+
+
+def _result(P, C, status, rci, message, it, facets, t0, algorithm, info=None) -> RCIResult:
+    return RCIResult(
+        P=P, C=C, status=status, rci=rci, message=message, iterations=it,
+        facets=tuple(int(f) for f in facets), wall_time_s=time.perf_counter() - t0,
+        algorithm=algorithm, info=info or {},
+    )
+
+
+# ---------------------------------------------------------------------- (b) RPI inner set
+def rpi_inner(
+    systems: LinearSystem | Sequence[LinearSystem],
+    S: Polytope,
+    C: Polytope | None = None,
+    K: np.ndarray | Sequence[np.ndarray] | None = None,
+    K_a: np.ndarray | Sequence[np.ndarray] | None = None,
+    max_iter: int = 5000,
+    margin: float = CERT_MARGIN,
+    time_budget_s: float | None = None,
+    facet_cap: int | None = None,
+) -> RCIResult:
+    """Robust positively invariant set of the closed loop ``u = K z + K_a a`` (an inner RCI set).
+
+    ``a`` (in its box) and ``w`` (in W) act as disturbances of ``z+ = (F+GK) z + (E_a+GK_a) a +
+    E_w w``; the constraints ``S``, ``U`` (``U_A (K z + K_a a) <= U_b`` for every ``a``) and ``Y``
+    are mapped through the feedback. Only the facets of ``P`` are propagated: a new row
+    ``h (F+GK) z <= g - h_box - h_W - margin`` from a row ``h z <= g`` is added only when it is not
+    redundant on ``C ∩ P``. The iteration stops when no new row is added; then for every row of
+    ``P`` its predecessor row holds on ``C ∩ P`` (either it is a row of ``P`` or it was found
+    redundant there), i.e. ``C ∩ P ⊆ Pre_cl(P)``, which with the feedback as witness makes
+    ``C ∩ P`` RCI (with a slack of ``margin``).
+
+    Parameters
+    ----------
+    systems : LinearSystem or list
+        Model(s); with several, the set is invariant for each closed loop.
+    S : Polytope
+        State constraints (caller units).
+    C : Polytope, optional
+        Reference domain (not made robust).
+    K : array (m, n) or list of arrays, optional
+        Feedback gain(s) (one per model, or one for all). Default: LQR with identity weights on
+        the first model.
+    K_a : array (m, p) or list, optional
+        Known-input feedforward (default 0).
+    max_iter : int
+        Iteration cap (status "cap_reached", not RCI).
+    margin : float
+        Built-in certification margin (distance, see :mod:`invariant_sets.tolerances`).
+    time_budget_s : float, optional
+        Wall-time cap in seconds (status "cap_reached").
+    facet_cap : int, optional
+        Cap on the number of rows of ``P`` (status "cap_reached").
+    """
+    t0 = time.perf_counter()
+    models, n, C = _check_common(systems, S, C)
+    m, p = models[0].m, models[0].p
+    Ks = _per_model(K, len(models), (m, n), "K")
+    if Ks is None:
+        Ks = [lqr_gain(models[0].F, models[0].G, np.eye(n), np.eye(m))] * len(models)
+    Kas = _per_model(K_a, len(models), (m, p), "K_a")
+    if Kas is None:
+        Kas = [np.zeros((m, p))] * len(models)
+    A_cl = [s.F + s.G @ k for s, k in zip(models, Ks, strict=True)]
+    D_a = [s.E_a + s.G @ ka for s, ka in zip(models, Kas, strict=True)]
+    info = {"K": [k.tolist() for k in Ks], "K_a": [k.tolist() for k in Kas], "margin": margin}
+    rows_A = [S.A]
+    rows_b = [S.b]
+    for s, k, ka in zip(models, Ks, Kas, strict=True):
+        rows_A.append(s.U_A @ k)
+        rows_b.append(s.U_b - _box_support(s.U_A @ ka, s.a_max))
+        if s.has_mixed:
+            My = s.Y_u @ ka + s.Y_a
+            rows_A.append(s.Y_z + s.Y_u @ k)
+            rows_b.append(s.Y_b - _box_support(My, s.a_max))
+    P = Polytope(np.vstack(rows_A), np.concatenate(rows_b), n=n)
+    P = P.minimal(context=C)
+    facets = [P.n_facets]
+    if _empty_on(P, C):
+        return _result(P, C, "empty", False, "the constraint set S ∩ U_K ∩ Y_K is empty on C",
+                       0, facets, t0, "rpi_inner", info)
+    frontier_A, frontier_b = P.A, P.b
+    for it in range(1, max_iter + 1):
+        cand_A, cand_b = [], []
+        for s, Acl, Da in zip(models, A_cl, D_a, strict=True):
+            cand_A.append(frontier_A @ Acl)
+            cand_b.append(
+                frontier_b - _box_support(frontier_A @ Da, s.a_max)
+                - s.disturbance_tightening(frontier_A) - margin
+            )
+        cand = Polytope(np.vstack(cand_A), np.concatenate(cand_b), n=n)
+        ctx = P.intersect(C)
+        h = _support_on(ctx.A, ctx.b, cand.A) if cand.n_facets else np.zeros(0)
+        new = h > cand.b + REDUNDANCY_TOL
+        if not np.any(new):
+            P = P.minimal(context=C)
+            facets.append(P.n_facets)
+            if not _bounded_on(P, C):
+                return _result(P, C, "unbounded", False,
+                               "the iteration converged but C ∩ P is unbounded; add state bounds",
+                               it, facets, t0, "rpi_inner", info)
+            return _result(P, C, "converged", True,
+                           f"closed-loop RPI set finitely determined after {it} iterations",
+                           it, facets, t0, "rpi_inner", info)
+        add = Polytope(cand.A[new], cand.b[new], n=n)
+        # keep only the new rows that are irredundant among themselves on C ∩ P
+        allA = np.vstack([add.A, P.A])
+        allb = np.concatenate([add.b, P.b])
+        keep = _irredundant_rows(add.A, add.b, np.vstack([P.A, C.A]), np.concatenate([P.b, C.b]))
+        if keep is None:
+            P = Polytope(allA, allb, n=n)
+            facets.append(P.n_facets)
+            return _result(P, C, "empty", False,
+                           f"the closed-loop invariant set is empty on C (iteration {it}); the "
+                           "feedback cannot hold the constraints against a and W",
+                           it, facets, t0, "rpi_inner", info)
+        frontier_A, frontier_b = add.A[keep], add.b[keep]
+        P = Polytope(np.vstack([P.A, frontier_A]), np.concatenate([P.b, frontier_b]), n=n)
+        if it % 10 == 0:
+            P = P.minimal(context=C)
+        facets.append(P.n_facets)
+        if _empty_on(P, C):
+            return _result(P, C, "empty", False,
+                           f"the closed-loop invariant set became empty on C at iteration {it}",
+                           it, facets, t0, "rpi_inner", info)
+        if time_budget_s is not None and time.perf_counter() - t0 > time_budget_s:
+            return _result(P, C, "cap_reached", False,
+                           f"time budget {time_budget_s} s reached after {it} iterations; not RCI",
+                           it, facets, t0, "rpi_inner", info)
+        if facet_cap is not None and P.n_facets > facet_cap:
+            return _result(P, C, "cap_reached", False,
+                           f"facet cap {facet_cap} exceeded after {it} iterations; not RCI",
+                           it, facets, t0, "rpi_inner", info)
+    return _result(P, C, "cap_reached", False,
+                   f"iteration cap {max_iter} reached before finite determination; not RCI",
+                   max_iter, facets, t0, "rpi_inner", info)
+
+
+def _per_model(K, count: int, shape: tuple[int, int], name: str) -> list[np.ndarray] | None:
+    if K is None:
+        return None
+    if isinstance(K, np.ndarray) or (
+        isinstance(K, (list, tuple)) and len(K) and np.ndim(K[0]) == 1
+    ):
+        K = [np.asarray(K, float)] * count
+    Ks = [np.atleast_2d(np.asarray(k, float)) for k in K]
+    if shape[1] == 0:
+        Ks = [np.zeros(shape) if k.size == 0 else k for k in Ks]
+    if len(Ks) != count:
+        raise ValueError(f"{name}: got {len(Ks)} gains; allowed: one, or one per model ({count})")
+    for k in Ks:
+        if k.shape != shape:
+            raise ValueError(f"{name}: got shape {k.shape}; allowed: {shape}")
+    return Ks
+
+
+# ---------------------------------------------------------------------- (a) outside-in
+def max_rci(
+    systems: LinearSystem | Sequence[LinearSystem],
+    S: Polytope,
+    C: Polytope | None = None,
+    max_iter: int = 200,
+    margin: float = CERT_MARGIN,
+    time_budget_s: float | None = None,
+    facet_cap: int | None = None,
+    method: str = "auto",
+) -> RCIResult:
+    """Maximal RCI set by the outside-in iteration ``P <- P ∩ Pre_box(P ⊖ margin)`` from ``P0 = S``.
+
+    Every iterate contains the maximal RCI set (for the margin-shrunk game), but only the
+    converged one is RCI: the iteration stops exactly when ``C ∩ P ⊆ Pre_box(P ⊖ margin)`` (every
+    row of the predecessor is redundant on ``C ∩ P``). Any cap (iterations, time, facets) ends
+    with status "cap_reached" and ``rci=False``.
+
+    Parameters
+    ----------
+    systems : LinearSystem or list
+        Model(s) with the same dimensions.
+    S : Polytope
+        State constraints (caller units).
+    C : Polytope, optional
+        Reference domain (not made robust).
+    max_iter : int
+        Iteration cap.
+    margin : float
+        Built-in certification margin (distance on unit rows).
+    time_budget_s : float, optional
+        Wall-time cap in seconds.
+    facet_cap : int, optional
+        Cap on the rows of ``P``.
+    method : str
+        Projection method for :func:`pre_box`.
+    """
+    t0 = time.perf_counter()
+    models, n, C = _check_common(systems, S, C)
+    P = S.minimal(context=C)
+    facets = [P.n_facets]
+    info: dict = {"margin": margin}
+    if _empty_on(P, C):
+        return _result(P, C, "empty", False, "S ∩ C is empty", 0, facets, t0, "max_rci", info)
+    for it in range(1, max_iter + 1):
+        ctx = P.intersect(C)
+        Q = pre_box(models, P, C=C, margin=margin, context=P, method=method)
+        if _empty_on(Q.intersect(P), C):
+            return _result(Q.intersect(P), C, "empty", False,
+                           f"no RCI set exists inside S on C (empty at iteration {it})",
+                           it, facets + [0], t0, "max_rci", info)
+        h = ctx.support(Q.A) if Q.n_facets else np.zeros(0)
+        if np.all(h <= Q.b + REDUNDANCY_TOL):
+            if not _bounded_on(P, C):
+                return _result(P, C, "unbounded", False,
+                               "converged, but C ∩ P is unbounded; add state bounds",
+                               it, facets, t0, "max_rci", info)
+            return _result(P, C, "converged", True,
+                           f"C ∩ P ⊆ Pre_box(P) after {it} iterations (exact termination)",
+                           it, facets, t0, "max_rci", info)
+        P = P.intersect(Q).minimal(context=C)
+        facets.append(P.n_facets)
+        if time_budget_s is not None and time.perf_counter() - t0 > time_budget_s:
+            return _result(P, C, "cap_reached", False,
+                           f"time budget {time_budget_s} s reached after {it} iterations; "
+                           "the outside-in iterate is NOT RCI",
+                           it, facets, t0, "max_rci", info)
+        if facet_cap is not None and P.n_facets > facet_cap:
+            return _result(P, C, "cap_reached", False,
+                           f"facet cap {facet_cap} exceeded after {it} iterations; NOT RCI",
+                           it, facets, t0, "max_rci", info)
+    return _result(P, C, "cap_reached", False,
+                   f"iteration cap {max_iter} reached; the outside-in iterate is NOT RCI",
+                   max_iter, facets, t0, "max_rci", info)
+
+
+# ---------------------------------------------------------------------- (c) inside-out
+def grow_rci(
+    systems: LinearSystem | Sequence[LinearSystem],
+    S: Polytope,
+    seed: Polytope | RCIResult,
+    C: Polytope | None = None,
+    max_iter: int = 50,
+    margin: float = CERT_MARGIN,
+    time_budget_s: float | None = None,
+    facet_cap: int | None = None,
+    method: str = "auto",
+) -> RCIResult:
+    """Grow an RCI set from the inside out: ``K <- S ∩ Pre_box(K ⊖ margin)``, stoppable any time.
+
+    Why it is sound (without a reference domain, ``C = R^n``): if ``Ω ⊆ S`` and
+    ``Ω ⊆ Pre(Ω)`` then ``Ω' = S ∩ Pre(Ω) ⊇ Ω``, and every ``z ∈ Ω'`` has an input with
+    ``z+ ∈ Ω ⊆ Ω'`` for all ``a, w``: ``Ω'`` is RCI, and by induction (``Pre`` is monotone) so is
+    every iterate; the sequence increases towards the maximal RCI set.
+
+    With a reference domain the inclusion ``C ∩ Ω ⊆ Pre(Ω)`` only holds on ``C``, while the
+    successor ``z+`` may leave ``C`` for box values of ``a`` the reference generator never uses;
+    then ``z+ ∈ Ω`` does not imply ``z+ ∈ Pre(Ω)`` and the argument above (and DESIGN section 6's
+    claim) breaks. So every iterate is *checked*: ``K`` is accepted as RCI when
+    ``C ∩ K ⊆ Pre_box(K ⊖ margin)`` (the predecessor is computed anyway for the next step), and
+    the result is the last accepted iterate. ``info["certified"]`` lists the check per iteration.
+
+    Parameters
+    ----------
+    systems : LinearSystem or list
+        Model(s).
+    S : Polytope
+        State constraints.
+    seed : Polytope or RCIResult
+        An RCI set (its ``P``) to start from, e.g. from :func:`rpi_inner`.
+    C : Polytope, optional
+        Reference domain; taken from ``seed`` when it is an :class:`RCIResult` and ``C`` is None.
+    max_iter, time_budget_s, facet_cap :
+        Stopping rules; any of them ends with status "stopped" and the last accepted iterate.
+    margin : float
+        Built-in certification margin.
+    method : str
+        Projection method for :func:`pre_box`.
+    """
+    t0 = time.perf_counter()
+    if isinstance(seed, RCIResult):
+        if C is None:
+            C = seed.C
+        seed_P = seed.P
+    else:
+        seed_P = seed
+    models, n, C = _check_common(systems, S, C)
+    if not isinstance(seed_P, Polytope) or seed_P.n != n:
+        raise ValueError(f"seed: got {seed!r}; allowed: a Polytope or RCIResult of dimension {n}")
+    info: dict = {"margin": margin, "certified": []}
+    ctx_S = S.intersect(C)
+    K = seed_P.minimal(context=C)
+    facets = [K.n_facets]
+    if _empty_on(K, C):
+        return _result(K, C, "empty", False, "the seed is empty on C", 0, facets, t0,
+                       "grow_rci", info)
+    Q = pre_box(models, K, C=C, margin=margin, context=S, method=method)
+    ok = _is_inside(K.intersect(C), Q) and ctx_S.contains_polytope(K.intersect(C))
+    if not ok:
+        return _result(K, C, "error", False,
+                       "the seed is not RCI (C ∩ K ⊄ Pre_box(K) or ⊄ S); start from an RCI set",
+                       0, facets, t0, "grow_rci", info)
+    best = K
+    best_it = 0
+    for it in range(1, max_iter + 1):
+        K_new = S.intersect(Q).minimal(context=C)
+        if K.intersect(C).contains_polytope(K_new.intersect(C)):
+            info["certified"].append(True)
+            facets.append(K_new.n_facets)
+            return _result(best, C, "converged", True,
+                           f"fixed point reached after {it} iterations (maximal RCI set)",
+                           it, facets, t0, "grow_rci", info)
+        K = K_new
+        facets.append(K.n_facets)
+        Q = pre_box(models, K, C=C, margin=margin, context=S, method=method)
+        certified = _is_inside(K.intersect(C), Q)
+        info["certified"].append(bool(certified))
+        if certified:
+            best, best_it = K, it
+        stop = None
+        if time_budget_s is not None and time.perf_counter() - t0 > time_budget_s:
+            stop = f"time budget {time_budget_s} s"
+        if facet_cap is not None and K.n_facets > facet_cap:
+            stop = f"facet cap {facet_cap}"
+        if stop:
+            return _result(best, C, "stopped", True,
+                           f"{stop} reached after {it} iterations; returning the last certified "
+                           f"iterate ({best_it})", it, facets, t0, "grow_rci", info)
+    return _result(best, C, "stopped", True,
+                   f"iteration cap {max_iter} reached; returning the last certified iterate "
+                   f"({best_it})", max_iter, facets, t0, "grow_rci", info)
+
+
+def _is_inside(X: Polytope, Q: Polytope) -> bool:
+    if Q.n_facets == 0:
+        return True
+    h = X.support(Q.A)
+    return bool(np.all(h <= Q.b + REDUNDANCY_TOL))

@@ -1,0 +1,204 @@
+"""The problem class: discrete-time linear systems with a known input and a bounded disturbance.
+
+``z+ = F z + G u + E_a a + E_w w`` with ``u in U = {U_A u <= U_b}``, the known input ``a`` in the
+box
+``|a_i| <= a_max_i`` (known to the controller before it chooses ``u``), ``w in W = {W_A w <= W_b}``
+unknown, and optional mixed constraints ``Y_z z + Y_u u + Y_a a <= Y_b`` that the chosen input must
+satisfy at every step. Units are the caller's (scaled) units; this module does not know them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .polytope import Polytope, box_vertices
+
+
+def _mat(x, name: str, shape: tuple[int | None, int | None]) -> np.ndarray:
+    arr = np.asarray(x, dtype=float)
+    if arr.ndim == 1 and shape[1] == 1:
+        arr = arr.reshape(-1, 1)
+    if arr.ndim != 2:
+        raise ValueError(f"{name}: got shape {arr.shape}; allowed: a 2-D array of shape {shape}")
+    for got, want in zip(arr.shape, shape, strict=True):
+        if want is not None and got != want:
+            raise ValueError(f"{name}: got shape {arr.shape}; allowed: shape {shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: got non-finite entries; allowed: finite numbers")
+    return arr
+
+
+def _vec(x, name: str, size: int | None) -> np.ndarray:
+    arr = np.asarray(x, dtype=float).ravel()
+    if size is not None and arr.size != size:
+        raise ValueError(f"{name}: got length {arr.size}; allowed: length {size}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: got non-finite entries; allowed: finite numbers")
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class LinearSystem:
+    """``z+ = F z + G u + E_a a + E_w w`` with input, known-input, disturbance and mixed sets.
+
+    Parameters
+    ----------
+    F : array (n, n)
+        State matrix.
+    G : array (n, m)
+        Input matrix.
+    E_a : array (n, p)
+        Known-input matrix (``p`` may be 0: pass ``np.zeros((n, 0))``).
+    a_max : array (p,)
+        Half-widths of the known-input box ``|a_i| <= a_max_i`` (caller units, >= 0).
+    E_w : array (n, q)
+        Disturbance matrix.
+    W_A, W_b : arrays (r, q), (r,)
+        Disturbance set ``W = {w : W_A w <= W_b}``; must be bounded and non-empty.
+    U_A, U_b : arrays (s, m), (s,)
+        Input set ``U = {u : U_A u <= U_b}``; must be non-empty.
+    Y_z, Y_u, Y_a, Y_b : arrays, optional
+        Mixed constraints ``Y_z z + Y_u u + Y_a a <= Y_b`` (all four or none).
+    """
+
+    F: np.ndarray
+    G: np.ndarray
+    E_a: np.ndarray
+    a_max: np.ndarray
+    E_w: np.ndarray
+    W_A: np.ndarray
+    W_b: np.ndarray
+    U_A: np.ndarray
+    U_b: np.ndarray
+    Y_z: np.ndarray | None = None
+    Y_u: np.ndarray | None = None
+    Y_a: np.ndarray | None = None
+    Y_b: np.ndarray | None = None
+    _W: Polytope = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        F = _mat(self.F, "F", (None, None))
+        n = F.shape[0]
+        if F.shape != (n, n):
+            raise ValueError(f"F: got shape {F.shape}; allowed: a square (n, n) array")
+        G = _mat(self.G, "G", (n, None))
+        m = G.shape[1]
+        if m < 1:
+            raise ValueError("G: got 0 columns; allowed: at least one input")
+        E_a = np.asarray(self.E_a, dtype=float)
+        if E_a.size == 0:
+            E_a = np.zeros((n, 0))
+        E_a = _mat(E_a, "E_a", (n, None))
+        p = E_a.shape[1]
+        a_max = _vec(self.a_max, "a_max", p)
+        if np.any(a_max < 0):
+            raise ValueError(f"a_max: got {a_max}; allowed: non-negative half-widths")
+        E_w = _mat(self.E_w, "E_w", (n, None))
+        q = E_w.shape[1]
+        W_A = _mat(self.W_A, "W_A", (None, q))
+        W_b = _vec(self.W_b, "W_b", W_A.shape[0])
+        U_A = _mat(self.U_A, "U_A", (None, m))
+        U_b = _vec(self.U_b, "U_b", U_A.shape[0])
+        ys = (self.Y_z, self.Y_u, self.Y_a, self.Y_b)
+        if any(y is not None for y in ys) and not all(y is not None for y in ys):
+            raise ValueError(
+                "Y_z, Y_u, Y_a, Y_b: got some but not all; allowed: all four or none"
+            )
+        if self.Y_b is not None and np.asarray(self.Y_b).size > 0:
+            Y_b = _vec(self.Y_b, "Y_b", None)
+            ny = Y_b.size
+            Y_z = _mat(self.Y_z, "Y_z", (ny, n))
+            Y_u = _mat(self.Y_u, "Y_u", (ny, m))
+            Ya = np.asarray(self.Y_a, dtype=float)
+            Y_a = np.zeros((ny, 0)) if p == 0 and Ya.size == 0 else _mat(Ya, "Y_a", (ny, p))
+        else:
+            Y_z, Y_u, Y_a, Y_b = np.zeros((0, n)), np.zeros((0, m)), np.zeros((0, p)), np.zeros(0)
+        W = Polytope(W_A, W_b, n=q)
+        if not W.is_feasible():
+            raise ValueError("W_A, W_b: got an empty disturbance set; allowed: a non-empty one")
+        if not W.is_bounded():
+            raise ValueError("W_A, W_b: got an unbounded disturbance set; allowed: a bounded one")
+        if not Polytope(U_A, U_b, n=m).is_feasible():
+            raise ValueError("U_A, U_b: got an empty input set; allowed: a non-empty polytope")
+        for name, val in (
+            ("F", F), ("G", G), ("E_a", E_a), ("a_max", a_max), ("E_w", E_w), ("W_A", W_A),
+            ("W_b", W_b), ("U_A", U_A), ("U_b", U_b), ("Y_z", Y_z), ("Y_u", Y_u), ("Y_a", Y_a),
+            ("Y_b", Y_b),
+        ):
+            val = np.array(val, dtype=float)
+            val.setflags(write=False)
+            object.__setattr__(self, name, val)
+        object.__setattr__(self, "_W", W)
+
+    # ------------------------------------------------------------------ dimensions
+    @property
+    def n(self) -> int:
+        """State dimension."""
+        return self.F.shape[0]
+
+    @property
+    def m(self) -> int:
+        """Input dimension."""
+        return self.G.shape[1]
+
+    @property
+    def p(self) -> int:
+        """Known-input dimension."""
+        return self.E_a.shape[1]
+
+    @property
+    def q(self) -> int:
+        """Disturbance dimension."""
+        return self.E_w.shape[1]
+
+    @property
+    def W(self) -> Polytope:
+        """The disturbance set as a :class:`Polytope`."""
+        return self._W
+
+    @property
+    def U(self) -> Polytope:
+        """The input set as a :class:`Polytope`."""
+        return Polytope(self.U_A, self.U_b, n=self.m)
+
+    @property
+    def has_mixed(self) -> bool:
+        """Whether mixed constraints ``Y`` are present."""
+        return self.Y_b.size > 0
+
+    def a_vertices(self) -> np.ndarray:
+        """Vertices of the known-input box, shape (2^p', p) (one empty row when p = 0)."""
+        return box_vertices(self.a_max)
+
+    def disturbance_tightening(self, A: np.ndarray) -> np.ndarray:
+        """``h_W((A E_w)^T)`` row by row: the worst effect of ``w`` on each row of ``A``."""
+        if A.shape[0] == 0:
+            return np.zeros(0)
+        return self._W.support(A @ self.E_w)
+
+    def step(self, z: np.ndarray, u: np.ndarray, a: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """One step of the dynamics."""
+        z = np.asarray(z, float)
+        out = self.F @ z + self.G @ np.atleast_1d(u) + self.E_w @ np.atleast_1d(w)
+        if self.p:
+            out = out + self.E_a @ np.atleast_1d(a)
+        return out
+
+
+def as_system_list(systems: LinearSystem | Sequence[LinearSystem]) -> list[LinearSystem]:
+    """Validate a model or a list of models with the same dimensions."""
+    if isinstance(systems, LinearSystem):
+        return [systems]
+    lst = list(systems)
+    if not lst or not all(isinstance(s, LinearSystem) for s in lst):
+        raise ValueError(
+            f"systems: got {type(systems).__name__}; allowed: a LinearSystem or a non-empty list"
+        )
+    dims = {(s.n, s.m, s.p) for s in lst}
+    if len(dims) != 1:
+        raise ValueError(f"systems: got models with dimensions (n, m, p) {sorted(dims)}; "
+                         "allowed: the same dimensions for every model")
+    return lst

@@ -1,0 +1,442 @@
+"""Independent verification of robust control invariance.
+
+This module shares no code with the algorithms that build the sets: it has its own row
+normalisation, its own LP calls (HiGHS through :func:`scipy.optimize.linprog` with its own options),
+its own vertex enumeration (cddlib) and computes the disturbance tightening from the *vertices* of
+W rather than by LP. It imports nothing from the rest of :mod:`invariant_sets` except the tolerance
+constants.
+
+Claim checked: ``R = C ∩ P`` is RCI for each model. ``R`` is enumerated by its vertices ``v``; for
+every vertex, every vertex ``a`` of the known-input box and every model, an LP looks for ``u`` with
+``U_A u <= U_b``, ``Y_u u <= Y_b - Y_z v - Y_a a`` and the largest ``t`` such that
+``A (F v + G u + E_a a) + h_W(A E_w) + t <= b`` (unit rows). By convexity of the set of feasible
+``(z, a, u)``, the vertices cover the whole of ``R`` times the box. The margins are then recomputed
+in floating point from the returned ``u`` (not read from the LP objective). The per-vertex LPs of
+one (model, a) pair are solved together as one block-separable LP (maximising the sum of the
+independent slacks maximises each), which is much faster than separate solver calls; the count
+``n_lps`` reports the number of (vertex, a, model) subproblems.
+
+A set built for the stricter ∃u∀a game passes too (its one ``u`` is a feasible witness for every
+``a``).
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import cdd
+import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import linprog
+from scipy.spatial import ConvexHull
+
+from .tolerances import VERIFY_TOL
+
+_VERIFY_HIGHS = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10}
+_CHUNK = 400
+
+
+@dataclass(frozen=True)
+class VerificationResult:
+    """Outcome of :func:`verify_rci`.
+
+    Attributes
+    ----------
+    passed : bool
+        True when every check held.
+    worst_margin : float
+        Smallest slack of the successor constraints over all vertices, box vertices and models,
+        as a distance on the unit-normalised rows of ``P`` (caller units). Positive = inside.
+    worst_vertex, worst_a, worst_model :
+        Where the worst margin occurs (state vertex, known-input vertex, model index).
+    n_lps : int
+        Number of (vertex, a-vertex, model) LP subproblems solved.
+    n_vertices : int
+        Vertices of ``C ∩ P``.
+    nonempty, bounded : bool
+        Whether ``C ∩ P`` has at least one vertex / no rays.
+    S_margin : float
+        ``min(S_b - S_A v)`` over vertices (unit rows), ``inf`` when no ``S`` was given.
+    input_violation : float
+        Largest violation of ``U`` and ``Y`` by the returned inputs (should be <= tol).
+    message : str
+        Human-readable verdict.
+    """
+
+    passed: bool
+    worst_margin: float
+    worst_vertex: np.ndarray | None
+    worst_a: np.ndarray | None
+    worst_model: int | None
+    n_lps: int
+    n_vertices: int
+    nonempty: bool
+    bounded: bool
+    S_margin: float
+    input_violation: float
+    message: str
+    tol: float = VERIFY_TOL
+    wall_time_s: float = 0.0
+    details: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """JSON-friendly summary."""
+
+        def conv(x):
+            if isinstance(x, np.ndarray):
+                return x.tolist()
+            if isinstance(x, float) and not np.isfinite(x):
+                return str(x)
+            return x
+
+        return {
+            "passed": bool(self.passed),
+            "worst_margin": conv(float(self.worst_margin)),
+            "worst_vertex": conv(self.worst_vertex),
+            "worst_a": conv(self.worst_a),
+            "worst_model": self.worst_model,
+            "n_lps": int(self.n_lps),
+            "n_vertices": int(self.n_vertices),
+            "nonempty": bool(self.nonempty),
+            "bounded": bool(self.bounded),
+            "S_margin": conv(float(self.S_margin)),
+            "input_violation": conv(float(self.input_violation)),
+            "tol": float(self.tol),
+            "message": self.message,
+        }
+
+
+def _unit_rows(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    A = np.atleast_2d(np.asarray(A, float))
+    b = np.asarray(b, float).ravel()
+    nrm = np.linalg.norm(A, axis=1)
+    if np.any(nrm == 0):
+        bad = b[nrm == 0]
+        if np.any(bad < 0):
+            return np.zeros((1, A.shape[1])), np.array([-1.0])
+        A, b, nrm = A[nrm > 0], b[nrm > 0], nrm[nrm > 0]
+    return A / nrm[:, None], b / nrm
+
+
+def _cdd_vertices(A: np.ndarray, b: np.ndarray, row_order) -> tuple[np.ndarray, bool]:
+    n = A.shape[1]
+    mat = cdd.matrix_from_array(np.hstack([b[:, None], -A]), rep_type=cdd.RepType.INEQUALITY)
+    if row_order is None:
+        poly = cdd.polyhedron_from_matrix(mat)
+    else:
+        poly = cdd.polyhedron_from_matrix(mat, row_order=row_order)
+    gen = cdd.copy_generators(poly)
+    arr = np.array(gen.array, dtype=float).reshape(-1, n + 1)
+    bounded = len(gen.lin_set) == 0 and bool(np.all(arr[:, 0] > 0.5)) if arr.size else True
+    pts = arr[arr[:, 0] > 0.5, 1:] if arr.size else np.zeros((0, n))
+    return pts, bounded
+
+
+def _hull_is_complete(V: np.ndarray, A: np.ndarray, b: np.ndarray, tol: float) -> bool:
+    """True when conv(V) ⊇ {A x <= b}: every facet of conv(V) (qhull) is a row of (A, b) or
+    is shown by LP to hold on the whole set."""
+    n = A.shape[1]
+    if V.shape[0] < n + 1:
+        return False
+    try:
+        hull = ConvexHull(V)
+    except Exception:  # noqa: BLE001 - qhull raises its own error types on flat input
+        return False
+    eqs = np.unique(np.round(hull.equations, 9), axis=0)
+    for eq in eqs:
+        nrm, off = eq[:n], -eq[n]
+        scale = np.linalg.norm(nrm)
+        nrm, off = nrm / scale, off / scale
+        match = np.linalg.norm(A - nrm, axis=1) <= 1e-7
+        if np.any(match & (np.abs(b - off) <= 1e-7 * max(1.0, abs(off)))):
+            continue
+        res = linprog(-nrm, A_ub=A, b_ub=b, bounds=[(None, None)] * n, method="highs",
+                      options=_VERIFY_HIGHS)
+        if res.status != 0 or -res.fun > off + tol:
+            return False
+    return True
+
+
+def _enumerate_vertices(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, bool, str]:
+    """Vertices of the bounded set {A x <= b} by cddlib, checked; returns (V, bounded, note).
+
+    Floating-point cddlib can fail ("numerical inconsistency") or silently return a wrong vertex
+    set on degenerate input, so the coordinates are first mapped to the bounding box (own LPs),
+    several row orders are tried, and a result is accepted only when every point is feasible and
+    active on >= n rows and its convex hull (qhull) provably contains the set.
+    """
+    n = A.shape[1]
+    lo, hi = np.empty(n), np.empty(n)
+    for j in range(n):
+        for sgn in (1.0, -1.0):
+            c = np.zeros(n)
+            c[j] = -sgn
+            res = linprog(c, A_ub=A, b_ub=b, bounds=[(None, None)] * n, method="highs",
+                          options=_VERIFY_HIGHS)
+            if res.status == 2:
+                return np.zeros((0, n)), True, "empty"
+            if res.status == 3:
+                return np.zeros((0, n)), False, "unbounded"
+            if res.status != 0:
+                return np.zeros((0, n)), True, f"bounding-box LP failed (status {res.status})"
+            if sgn > 0:
+                hi[j] = -res.fun
+            else:
+                lo[j] = res.fun
+    centre = (hi + lo) / 2
+    half = np.maximum((hi - lo) / 2, 1e-12)
+    As = A * half[None, :]
+    bs = b - A @ centre
+    nrm = np.linalg.norm(As, axis=1)
+    As, bs = As / nrm[:, None], bs / nrm
+    orders = [None, *list(cdd.RowOrderType)]
+    for ro in orders:
+        try:
+            Vs, bounded = _cdd_vertices(As, bs, ro)
+        except RuntimeError:
+            continue
+        if not bounded:
+            return np.zeros((0, n)), False, "unbounded (cddlib rays)"
+        if Vs.shape[0] == 0:
+            continue
+        slack = bs[None, :] - Vs @ As.T
+        if np.min(slack) < -1e-7 or np.min(np.sum(slack <= 1e-7, axis=1)) < n:
+            continue
+        if not _hull_is_complete(Vs, As, bs, 1e-9):
+            continue
+        V = centre + Vs * half
+        return V, True, f"cddlib row order {ro}"
+    return np.zeros((0, n)), True, "vertex enumeration failed for every cddlib row order"
+
+
+def _vertices_of_W(W_A: np.ndarray, W_b: np.ndarray) -> np.ndarray:
+    A, b = _unit_rows(W_A, W_b)
+    V, bounded, _ = _enumerate_vertices(A, b)
+    if not bounded or V.shape[0] == 0:
+        raise ValueError("W_A, W_b: got an unbounded or empty W; allowed: a bounded polytope")
+    return V
+
+
+def _box_corners(a_max: np.ndarray) -> np.ndarray:
+    a_max = np.asarray(a_max, float).ravel()
+    if a_max.size == 0:
+        return np.zeros((1, 0))
+    return np.unique(
+        np.array(list(itertools.product((-1.0, 1.0), repeat=a_max.size))) * a_max, axis=0
+    )
+
+
+@dataclass(frozen=True)
+class _Model:
+    F: np.ndarray
+    G: np.ndarray
+    E_a: np.ndarray
+    a_max: np.ndarray
+    E_w: np.ndarray
+    W_A: np.ndarray
+    W_b: np.ndarray
+    U_A: np.ndarray
+    U_b: np.ndarray
+    Y_z: np.ndarray
+    Y_u: np.ndarray
+    Y_a: np.ndarray
+    Y_b: np.ndarray
+
+
+def _model_from(obj) -> _Model:
+    """Accept any object (or mapping) with the LinearSystem field names."""
+    get = (lambda k: obj[k]) if isinstance(obj, dict) else (lambda k: getattr(obj, k))
+    F = np.asarray(get("F"), float)
+    n = F.shape[0]
+    G = np.asarray(get("G"), float).reshape(n, -1)
+    m = G.shape[1]
+    E_a = np.asarray(get("E_a"), float).reshape(n, -1)
+    p = E_a.shape[1]
+
+    def opt(k, shape):
+        try:
+            v = get(k)
+        except (KeyError, AttributeError):
+            v = None
+        if v is None:
+            return np.zeros(shape)
+        v = np.asarray(v, float)
+        return v.reshape(shape) if v.size == 0 else v
+
+    Y_b = opt("Y_b", (0,)).ravel()
+    ny = Y_b.size
+    return _Model(
+        F=F, G=G, E_a=E_a, a_max=np.asarray(get("a_max"), float).ravel(),
+        E_w=np.asarray(get("E_w"), float).reshape(n, -1),
+        W_A=np.asarray(get("W_A"), float), W_b=np.asarray(get("W_b"), float).ravel(),
+        U_A=np.asarray(get("U_A"), float).reshape(-1, m), U_b=np.asarray(get("U_b"), float).ravel(),
+        Y_z=opt("Y_z", (ny, n)).reshape(ny, n), Y_u=opt("Y_u", (ny, m)).reshape(ny, m),
+        Y_a=opt("Y_a", (ny, p)).reshape(ny, p), Y_b=Y_b,
+    )
+
+
+def verify_rci(
+    A: np.ndarray,
+    b: np.ndarray,
+    systems,
+    C_A: np.ndarray | None = None,
+    C_b: np.ndarray | None = None,
+    S_A: np.ndarray | None = None,
+    S_b: np.ndarray | None = None,
+    tol: float = VERIFY_TOL,
+) -> VerificationResult:
+    """Check independently that ``C ∩ {A z <= b}`` is RCI for every model of ``systems``.
+
+    Parameters
+    ----------
+    A, b : arrays (k, n), (k,)
+        Facets of ``P`` (any row scaling; normalised here), caller units.
+    systems : LinearSystem, mapping, or a list of them
+        Models; anything with attributes (or keys) ``F, G, E_a, a_max, E_w, W_A, W_b, U_A, U_b`` and
+        optionally ``Y_z, Y_u, Y_a, Y_b``.
+    C_A, C_b : arrays, optional
+        Reference domain (not required to be invariant).
+    S_A, S_b : arrays, optional
+        State constraints; ``C ∩ P ⊆ S`` is checked at the vertices.
+    tol : float
+        Pass threshold on the worst margin (distance on unit rows): pass when ``>= -tol``.
+
+    Returns
+    -------
+    VerificationResult
+    """
+    t0 = time.perf_counter()
+    if isinstance(systems, (list, tuple)):
+        models = [_model_from(s) for s in systems]
+    else:
+        models = [_model_from(systems)]
+    if not models:
+        raise ValueError("systems: got an empty list; allowed: at least one model")
+    An, bn = _unit_rows(A, b)
+    n = An.shape[1]
+    for i, mdl in enumerate(models):
+        if mdl.F.shape != (n, n):
+            raise ValueError(f"systems[{i}].F: got shape {mdl.F.shape}; allowed: ({n}, {n})")
+    H_A, H_b = An, bn
+    if C_A is not None and np.asarray(C_A).size:
+        CA, Cb = _unit_rows(C_A, C_b)
+        H_A, H_b = np.vstack([An, CA]), np.concatenate([bn, Cb])
+    V, bounded, note = _enumerate_vertices(H_A, H_b)
+
+    def fail(msg, **kw):
+        base = dict(
+            passed=False, worst_margin=-np.inf, worst_vertex=None, worst_a=None, worst_model=None,
+            n_lps=0, n_vertices=int(V.shape[0]), nonempty=V.shape[0] > 0, bounded=bounded,
+            S_margin=np.nan, input_violation=np.nan, message=msg, tol=tol,
+            wall_time_s=time.perf_counter() - t0,
+        )
+        base.update(kw)
+        return VerificationResult(**base)
+
+    if not bounded:
+        return fail(f"FAIL: C ∩ P is unbounded ({note})")
+    if V.shape[0] == 0:
+        if note == "empty":
+            return fail("FAIL: C ∩ P is empty", nonempty=False)
+        return fail(f"FAIL: could not enumerate the vertices of C ∩ P ({note})")
+    if np.min(H_b[None, :] - V @ H_A.T) < -1e-6 * max(1.0, float(np.abs(V).max())):
+        return fail("FAIL: vertex enumeration returned points outside the set (rescale)")
+    S_margin = np.inf
+    if S_A is not None and np.asarray(S_A).size:
+        SA, Sb = _unit_rows(S_A, S_b)
+        S_margin = float(np.min(Sb[None, :] - V @ SA.T))
+    worst = np.inf
+    worst_v = worst_a = worst_m = None
+    in_viol = 0.0
+    n_lps = 0
+    for mi, mdl in enumerate(models):
+        Wv = _vertices_of_W(mdl.W_A, mdl.W_b)
+        hW = np.max((An @ mdl.E_w) @ Wv.T, axis=1)
+        AG = An @ mdl.G
+        UA, Ub = mdl.U_A, mdl.U_b
+        for a in _box_corners(mdl.a_max):
+            Ea_a = mdl.E_a @ a if a.size else np.zeros(n)
+            for start in range(0, V.shape[0], _CHUNK):
+                Vc = V[start : start + _CHUNK]
+                rhs = bn[None, :] - hW[None, :] - (Vc @ mdl.F.T + Ea_a) @ An.T
+                y_rhs = None
+                if mdl.Y_b.size:
+                    y_rhs = mdl.Y_b[None, :] - Vc @ mdl.Y_z.T - (mdl.Y_a @ a if a.size else 0.0)
+                U_sol, status = _block_lp(AG, rhs, UA, Ub, mdl.Y_u, y_rhs)
+                n_lps += Vc.shape[0]
+                if status != 0:
+                    return fail(
+                        f"FAIL: the verification LP for model {mi}, a={a.tolist()} did not solve "
+                        f"(HiGHS status {status}: some vertex has no admissible input)",
+                        n_lps=n_lps, worst_model=mi, worst_a=a,
+                    )
+                margins = rhs - U_sol @ AG.T
+                per_v = margins.min(axis=1)
+                j = int(np.argmin(per_v))
+                if per_v[j] < worst:
+                    worst, worst_v, worst_a, worst_m = float(per_v[j]), Vc[j], a, mi
+                viol = float(np.max(U_sol @ UA.T - Ub[None, :])) if UA.size else 0.0
+                if y_rhs is not None:
+                    viol = max(viol, float(np.max(U_sol @ mdl.Y_u.T - y_rhs)))
+                in_viol = max(in_viol, viol)
+    passed = worst >= -tol and S_margin >= -tol and in_viol <= tol
+    reasons = []
+    if worst < -tol:
+        reasons.append(
+            f"successor leaves P by {-worst:.3g} at vertex {np.round(worst_v, 6).tolist()}, "
+            f"a={np.asarray(worst_a).tolist()}, model {worst_m}"
+        )
+    if S_margin < -tol:
+        reasons.append(f"C ∩ P is not inside S (violation {-S_margin:.3g})")
+    if in_viol > tol:
+        reasons.append(f"inputs violate U or Y by {in_viol:.3g}")
+    msg = (
+        f"PASS: worst margin {worst:.3g} over {V.shape[0]} vertices, {n_lps} LPs"
+        if passed
+        else "FAIL: " + "; ".join(reasons)
+    )
+    return VerificationResult(
+        passed=bool(passed), worst_margin=worst, worst_vertex=worst_v, worst_a=worst_a,
+        worst_model=worst_m, n_lps=n_lps, n_vertices=int(V.shape[0]), nonempty=True,
+        bounded=True, S_margin=S_margin, input_violation=in_viol, message=msg, tol=tol,
+        wall_time_s=time.perf_counter() - t0,
+    )
+
+
+def _block_lp(AG, rhs, UA, Ub, Yu, y_rhs):
+    """One LP per row of ``rhs``, stacked block-diagonally: max t_j s.t. AG u_j + t_j <= rhs_j."""
+    N, k = rhs.shape
+    m = AG.shape[1]
+    nv = m + 1
+    blk_rows = [np.hstack([AG, np.ones((k, 1))])]
+    if UA.size:
+        blk_rows.append(np.hstack([UA, np.zeros((UA.shape[0], 1))]))
+    if y_rhs is not None:
+        blk_rows.append(np.hstack([Yu, np.zeros((Yu.shape[0], 1))]))
+    blk = np.vstack(blk_rows)
+    A_ub = sp.block_diag([sp.csr_matrix(blk)] * N, format="csr")
+    parts = [rhs]
+    if UA.size:
+        parts.append(np.broadcast_to(Ub, (N, Ub.size)))
+    if y_rhs is not None:
+        parts.append(y_rhs)
+    b_ub = np.hstack(parts).ravel()
+    c = np.zeros(N * nv)
+    c[m::nv] = -1.0
+    bounds = [(None, None)] * m + [(None, 1e6)]
+    res = linprog(c, A_ub=A_ub, b_ub=b_ub, bounds=bounds * N, method="highs",
+                  options=_VERIFY_HIGHS)
+    if res.status != 0:
+        return None, res.status
+    X = res.x.reshape(N, nv)
+    return X[:, :m], 0
+
+
+def verify_rci_systems(
+    A: np.ndarray, b: np.ndarray, systems: Sequence, **kwargs
+) -> list[VerificationResult]:
+    """Verify model by model (one result per model)."""
+    return [verify_rci(A, b, s, **kwargs) for s in systems]
