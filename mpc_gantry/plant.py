@@ -14,7 +14,7 @@ One class, :class:`GantryPlant`, runs both machine kinds in Yuan's coordinates
   :func:`garcia_from_yuan` / :func:`yuan_from_garcia` to move states to Garcia's coordinates.
 
 Coulomb friction ``f_c sign(v)`` is regularised as ``f_c tanh(v / v_s)`` with a velocity scale
-``v_s`` (``PlantOptions.coulomb_v_scale_mps``, default 1 mm/s). Below ``v_s`` the friction acts
+``v_s`` (``PlantOptions.coulomb_v_scale_mps``, default 3 mm/s). Below ``v_s`` the friction acts
 as a stiff viscous damper ``f_c / v_s`` (a creep of at most ``v_s`` under forces below the
 breakaway force) instead of exact sticking; its steepness bounds the integrator step, and
 :class:`GantryPlant` refuses step sizes for which RK4 would be unstable on it.
@@ -39,6 +39,11 @@ from mpc_gantry.machines import GarciaParams, Machine, YuanParams
 #: RK4's stability interval on the negative real axis is about [-2.785, 0] and on the imaginary
 #: axis about [-2.83i, 2.83i]; keep h * |lambda| below this for every mode.
 RK4_STABILITY_LIMIT = 2.5
+#: Automatic substep rule: the smallest count >= 2 with h * |lambda|_max <= this. Chosen with
+#: ``benchmarks/bench_plant.py``: it keeps the 0.5 s chirp/circle error below the 0.1 um encoder
+#: step for the laser cutter and below 1 um for the ETEL gantry (whose error comes from the
+#: Coulomb reversals), at about 35 us per 1 ms sample.
+AUTO_SUBSTEP_RATE = 0.15
 
 
 @dataclass(frozen=True)
@@ -47,9 +52,11 @@ class PlantOptions:
 
     Attributes
     ----------
-    substeps : int
-        RK4 steps per control sample. 2 keeps the error at Ts = 1 ms well below the 0.1 um
-        encoder step for both shipped machines (see ``benchmarks/bench_plant.py``).
+    substeps : int or None
+        RK4 steps per control sample; None (default) picks the smallest count >= 2 with
+        ``(Ts / substeps) * |lambda|_max <= AUTO_SUBSTEP_RATE`` (4 for both shipped machines at
+        Ts = 1 ms; see ``benchmarks/bench_plant.py``). The count in use is
+        :attr:`GantryPlant.substeps`.
     saturate : bool
         Clip each input to the machine's limit (``ix_max``, ``iy_max``).
     quantise : bool
@@ -65,23 +72,25 @@ class PlantOptions:
     coulomb : bool
         Include Coulomb friction (only the Garcia machine has any).
     coulomb_v_scale_mps : float
-        Velocity scale v_s of the ``tanh(v / v_s)`` regularisation of sign(v) [m/s].
+        Velocity scale v_s of the ``tanh(v / v_s)`` regularisation of sign(v) [m/s]. The
+        default 3 mm/s gives 96 % of the Coulomb force at 6 mm/s (far below the 0.5-2 m/s
+        feeds of the shipped scenarios); a smaller v_s is sharper but stiffer (more substeps).
     """
 
-    substeps: int = 2
+    substeps: int | None = None
     saturate: bool = True
     quantise: bool = True
     noise_std_m: float = 0.0
     input_delay_steps: int = 0
     seed: int | None = None
     coulomb: bool = True
-    coulomb_v_scale_mps: float = 1e-3
+    coulomb_v_scale_mps: float = 3e-3
 
     def __post_init__(self) -> None:
-        if isinstance(self.substeps, bool) or not isinstance(self.substeps, int) or not (
-            1 <= self.substeps <= 10_000
-        ):
-            raise InputError("options.substeps", self.substeps, "an integer in [1, 10000]")
+        n = self.substeps
+        if n is not None and (isinstance(n, bool) or not isinstance(n, int)
+                              or not (1 <= n <= 10_000)):
+            raise InputError("options.substeps", n, "None (automatic) or an integer in [1, 10000]")
         for name in ("saturate", "quantise", "coulomb"):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"options.{name}", getattr(self, name), "True or False")
@@ -229,18 +238,23 @@ class GantryPlant:
             *(self.params[n] for n in _gen.PARAM_NAMES), options.coulomb_v_scale_mps
         )
         self._acc = self._fns["accelerations"]
-        self._h = self.Ts / options.substeps
         self._L = self.params["L"]
         self._d = self.params["d"]
         self._umax = (self.cp.ix_max, self.cp.iy_max, self.cp.iy_max)
         self._rng = np.random.default_rng(options.seed)
-        self.max_stable_rate = self._max_rate()
-        if self._h * self.max_stable_rate > RK4_STABILITY_LIMIT:
-            need = math.ceil(self.Ts * self.max_stable_rate / RK4_STABILITY_LIMIT)
+        #: largest |eigenvalue| of the linearised dynamics over the travel [1/s]
+        self.max_rate = self._max_rate()
+        if options.substeps is None:
+            self.substeps = max(2, math.ceil(self.Ts * self.max_rate / AUTO_SUBSTEP_RATE))
+        else:
+            self.substeps = options.substeps
+        self._h = self.Ts / self.substeps
+        if self._h * self.max_rate > RK4_STABILITY_LIMIT:
+            need = math.ceil(self.Ts * self.max_rate / RK4_STABILITY_LIMIT)
             raise InputError(
                 "options.substeps", options.substeps,
                 f">= {need} at Ts = {self.Ts:g} s (stiffest mode |lambda| = "
-                f"{self.max_stable_rate:.4g} 1/s, RK4 needs h |lambda| <= {RK4_STABILITY_LIMIT})",
+                f"{self.max_rate:.4g} 1/s, RK4 needs h |lambda| <= {RK4_STABILITY_LIMIT})",
             )
         self.reset((0.0, 0.0, 0.0))
 
@@ -323,7 +337,7 @@ class GantryPlant:
             self._delay.append((ux, u1, u2))
             ux, u1, u2 = self._delay.popleft()
         self._u_applied = (ux, u1, u2)
-        self._integrate(ux, u1, u2, self.options.substeps)
+        self._integrate(ux, u1, u2, self.substeps)
         self._k += 1
         self._t = self._k * self.Ts
         return self.measure()

@@ -494,6 +494,7 @@ def test_garcia_plant_reproduces_native_equations(etel, eom_garcia):
     f_M = sp.lambdify([*m.q], eom_garcia.M.subs(vals), "numpy")
     f_r = sp.lambdify([*m.q, *m.qd, *m.u], rhs, "numpy")
     plant = GantryPlant(etel, 1e-3, PlantOptions(coulomb_v_scale_mps=v_s))
+    assert plant.options.coulomb_v_scale_mps == v_s
     rng = np.random.default_rng(3)
     for _ in range(5):
         q = rng.normal(size=3) * [0.1, 0.1, 0.01]
@@ -589,6 +590,23 @@ def test_bad_options_and_inputs_raise_input_error(laser, etel):
     with pytest.raises(InputError) as e:
         GantryPlant(etel, 1e-3, PlantOptions(substeps=1, coulomb_v_scale_mps=1e-5))
     assert e.value.field == "options.substeps"
+
+
+def test_automatic_substeps_follow_the_stiffest_mode(laser, etel):
+    from mpc_gantry.plant import AUTO_SUBSTEP_RATE
+
+    for m in (laser, etel):
+        p = GantryPlant(m, 1e-3)
+        n = p.substeps
+        assert n >= 2 and 1e-3 / n * p.max_rate <= AUTO_SUBSTEP_RATE
+        assert n == 2 or 1e-3 / (n - 1) * p.max_rate > AUTO_SUBSTEP_RATE
+    # the laser cutter's stiffest mode is the ~80 Hz rotation with the head free
+    assert GantryPlant(laser, 1e-3).max_rate == pytest.approx(2 * math.pi * 80.45, rel=1e-3)
+    # Coulomb slope f_c / v_s dominates the ETEL gantry and scales with 1 / v_s
+    p1 = GantryPlant(etel, 1e-3, PlantOptions(coulomb_v_scale_mps=1e-3))
+    p3 = GantryPlant(etel, 1e-3, PlantOptions(coulomb_v_scale_mps=3e-3))
+    assert 2.5 < p1.max_rate / p3.max_rate < 3.0
+    assert p1.substeps > p3.substeps
 
 
 def test_plant_parameters_map_to_control_params(laser, etel):
