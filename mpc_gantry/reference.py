@@ -10,8 +10,10 @@ builds the reference *from the model* (DESIGN section 4):
 2. positions are samples of the exact path, ``p(k) = path.point(s(k Ts))`` (so every ``p(k)`` lies
    on the path);
 3. velocities and accelerations are obtained from the positions through the reference model
-   (Euler, the default and Yuan's: forward differences; ZOH: the matching recursion), so the model
-   equation holds to rounding;
+   (Euler, the default and Yuan's: forward differences), so the model equation holds to rounding.
+   For the exact-ZOH double integrator the samples of a continuous profile cannot be used (see
+   :func:`_zoh_run`); on paths of lines the profile is designed directly in discrete time (one LP
+   per run between corners), and paths with arcs are refused for ``kind="zoh"``;
 4. the limits are checked on the *sampled* result; if the differences exceed them, the profile is
    recomputed with slightly reduced limits (a bounded number of tries) and an ``InputError`` is
    raised if that fails.
@@ -568,20 +570,106 @@ def _jerk_profile(path: Path, lim: FeedLimits) -> _Profile:
 # --------------------------------------------------------------------------------- trajectory
 
 
-def _derive_va(p: FloatArray, Ts: float, kind: str) -> tuple[FloatArray, FloatArray]:
-    """Velocities and accelerations that make r(k+1) = A_r r(k) + B_r a(k) hold for positions p."""
+def _euler_va(p: FloatArray, Ts: float) -> tuple[FloatArray, FloatArray]:
+    """Velocities and accelerations that make the Euler model Y(16) hold for positions p:
+    forward differences (v[K] = a[K] = 0, which the rest padding makes exact)."""
     K = p.shape[0] - 1
     v = np.zeros_like(p)
     a = np.zeros_like(p)
-    d = np.diff(p, axis=0) / Ts
-    if kind == "euler":
-        v[:K] = d
-    else:
-        # ZOH: p(k+1) - p(k) = Ts (v(k) + v(k+1)) / 2, from rest v(0) = 0.
-        for k in range(K):
-            v[k + 1] = 2.0 * d[k] - v[k]
+    v[:K] = np.diff(p, axis=0) / Ts
     a[:K] = np.diff(v, axis=0) / Ts
     return v, a
+
+
+def _zoh_run(L: float, V: float, A: float, Jk: float, Ts: float) -> FloatArray:
+    """Rest-to-rest acceleration sequence [m/s^2] of the ZOH double integrator over distance L.
+
+    The exact ZOH construction cannot take samples of a continuous profile (the positions then
+    force v(k+1) = 2 (p(k+1) - p(k)) / Ts - v(k), whose undamped alternating mode makes the
+    acceleration chatter and the final velocity nonzero). Along a line the profile is designed in
+    discrete time instead: the shortest n for which an LP (HiGHS) finds a_0..a_{n-1} with
+    |a| <= A, 0 <= v <= V, |a(k+1) - a(k)| <= Jk Ts (from and back to a = 0), v_n = 0, s_n = L.
+    The LP uses limits reduced by 1e-7 so that the least-norm correction that makes the two end
+    equalities hold in floating point stays inside the limits.
+    """
+    from scipy.optimize import linprog
+
+    shrink = 1.0 - 1e-7
+    T_cont = sum(p[0] for p in _scurve_phases(L, V, A, Jk))
+    n0 = max(1, math.ceil(T_cont / Ts))
+    for n in range(max(1, n0 - 3), n0 + 200):
+        idx = np.arange(n)
+        # v_k = Ts * sum_{i<k} a_i  (k = 1..n-1); s_n = Ts^2 sum_i a_i (n - i - 1/2).
+        low = (idx[:, None] > idx[None, :]).astype(float)[1:]  # rows k = 1..n-1
+        rows = [low * (Ts / V), -low]
+        rhs = [np.full(n - 1, shrink), np.zeros(n - 1)]
+        if math.isfinite(Jk):
+            D = np.zeros((n + 1, n))
+            D[idx, idx] = 1.0
+            D[idx + 1, idx] -= 1.0  # a_i - a_{i-1} with a_{-1} = a_n = 0
+            rows += [D / (Jk * Ts), -D / (Jk * Ts)]
+            rhs += [np.full(n + 1, shrink), np.full(n + 1, shrink)]
+        w = (n - idx - 0.5) * Ts * Ts
+        A_eq = np.vstack([np.ones(n) / n, w / L])
+        b_eq = np.array([0.0, 1.0])
+        res = linprog(
+            np.zeros(n), A_ub=np.vstack(rows), b_ub=np.concatenate(rhs), A_eq=A_eq, b_eq=b_eq,
+            bounds=[(-A * shrink, A * shrink)] * n, method="highs",
+        )
+        if res.status != 0:
+            continue
+        a = res.x
+        M = np.vstack([np.ones(n), w])
+        a = a + M.T @ np.linalg.solve(M @ M.T, np.array([0.0, L]) - M @ a)
+        return a
+    raise InputError("limits", (V, A, Jk), f"limits that let the ZOH reference cover {L} m")
+
+
+def _zoh_samples(
+    path: Path, lim: FeedLimits, Ts: float, pad: tuple[int, int]
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """(s, p, v, a) of a ZOH reference on a path of lines: one discrete-time LP per run between
+    corners, one rest sample between runs. Per axis v = t * speed and a = t * acceleration."""
+    if any(isinstance(g, Arc) for g in path.segments):
+        raise InputError(
+            "kind",
+            "zoh",
+            "'euler' for paths with arcs (the exact-ZOH reference is built only on lines: exact "
+            "samples of a curve do not follow a ZOH double integrator started from rest)",
+        )
+    cuts = [0, *path.curvature_breaks, len(path.segments)]
+    alpha = [np.zeros(pad[0])]
+    tang = [np.zeros((pad[0], 2))]
+    ends = []
+    for r in range(len(cuts) - 1):
+        segs = list(range(cuts[r], cuts[r + 1]))
+        L, V, A, Jk = _run_limits(path, segs, lim)
+        a_r = _zoh_run(L, V, A, Jk, Ts)
+        alpha += [a_r, np.zeros(1)]
+        tang += [np.broadcast_to(path.segments[segs[0]].tangent(0.0)[0], (a_r.size, 2)),
+                 np.zeros((1, 2))]
+        ends.append((sum(a.size for a in alpha) - 1, float(path.breaks[cuts[r + 1]])))
+    alpha.append(np.zeros(pad[1]))
+    tang.append(np.zeros((pad[1], 2)))
+    al = np.concatenate(alpha)
+    tg = np.concatenate(tang)
+    K = al.size
+    s = np.zeros(K + 1)
+    sp = np.zeros(K + 1)
+    k_end = dict(ends)
+    for k in range(K):
+        s[k + 1] = s[k] + Ts * sp[k] + 0.5 * Ts * Ts * al[k]
+        sp[k + 1] = sp[k] + Ts * al[k]
+        if k + 1 in k_end:  # end of a run: exactly at the corner, exactly at rest
+            s[k + 1] = k_end[k + 1]
+            sp[k + 1] = 0.0
+    s[-1] = path.length
+    p = path.point(s)
+    v = np.zeros((K + 1, 2))
+    a = np.zeros((K + 1, 2))
+    v[:K] = tg * sp[:K, None]
+    a[:K] = tg * al[:, None]
+    return s, p, v, a
 
 
 @dataclass(frozen=True)
@@ -835,15 +923,22 @@ def time_parameterise(
     last: list[tuple[str, Any, str]] = []
     for f in RETRY_FACTORS[:max_tries]:
         lim_f = limits.scaled(f)
-        prof = _jerk_profile(path, lim_f) if limits.j_max is not None else _topp(path, lim_f, ds_f)
-        n_motion = math.ceil(prof.t_end / Ts_f)
-        K = pad_i[0] + n_motion + pad_i[1]
-        t = np.arange(K + 1) * Ts_f
-        s = prof.s(t - pad_i[0] * Ts_f)
-        s[: pad_i[0] + 1] = 0.0
-        s[pad_i[0] + n_motion :] = path.length
-        p = path.point(s)
-        v, a = _derive_va(p, Ts_f, kind)
+        if kind == "zoh":
+            s, p, v, a = _zoh_samples(path, lim_f, Ts_f, pad_i)
+            t = np.arange(s.size) * Ts_f
+        else:
+            if limits.j_max is not None:
+                prof = _jerk_profile(path, lim_f)
+            else:
+                prof = _topp(path, lim_f, ds_f)
+            n_motion = math.ceil(prof.t_end / Ts_f)
+            K = pad_i[0] + n_motion + pad_i[1]
+            t = np.arange(K + 1) * Ts_f
+            s = prof.s(t - pad_i[0] * Ts_f)
+            s[: pad_i[0] + 1] = 0.0
+            s[pad_i[0] + n_motion :] = path.length
+            p = path.point(s)
+            v, a = _euler_va(p, Ts_f)
         traj = Trajectory(
             Ts=Ts_f, t=t, p=p, v=v, a=a, s=s, path=path, limits=limits, kind=kind, limit_factor=f
         )

@@ -391,3 +391,36 @@ def test_ci_set_vertices_are_controllable_and_theta_matches_brute_force(kind):
         assert ga.max() >= hi - 2 * (a_grid[1] - a_grid[0])
     with pytest.raises(InputError):
         ci.admissible_inputs([xm, vm])  # outside: moving out at full speed from the edge
+
+
+# ----------------------------------------------------------------------- ZOH reference model
+
+
+@pytest.mark.parametrize(
+    "path, lim",
+    [
+        (garcia_point_to_point(), garcia_limits()),
+        (garcia_diagonal(), garcia_limits(None)),
+        (
+            Path([Line((0, 0), (0.1, 0)), Line((0.1, 0), (0.1, 0.05)), Line((0.1, 0.05), (0, 0))]),
+            garcia_limits(0.0265, jerk_on_head=True),
+        ),
+    ],
+)
+def test_zoh_reference_on_lines(path, lim):
+    tr = time_parameterise(path, lim, TS, kind="zoh")
+    assert tr.kind == "zoh"
+    assert_valid(tr, lim)  # includes r(k+1) = A_r r + B_r a with B_r = [T^2/2, T]
+    # Discrete-time optimal within a few samples of the continuous-time Euler profile.
+    assert abs(tr.duration - time_parameterise(path, lim, TS).duration) <= 3 * TS * (
+        1 + len(path.corners)
+    )
+    ci = ReferenceModel(TS, "zoh").ci_set(0.3, 2.0, 20.0)
+    for i in range(2):
+        assert np.all(ci.contains(np.column_stack([tr.p[:, i], tr.v[:, i]]), tol=1e-12))
+
+
+def test_zoh_reference_refuses_arcs():
+    with pytest.raises(InputError) as exc:
+        time_parameterise(yuan_circle(), yuan_limits(), TS, kind="zoh")
+    assert exc.value.field == "kind"
