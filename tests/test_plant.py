@@ -449,6 +449,26 @@ def test_energy_balance_with_inputs_and_friction(name):
     assert abs(W - Dis - dE) < 2e-5 * W
 
 
+def test_etel_steady_state_under_equal_drive_forces(etel):
+    """Equal forces F on both actuators: at steady state the force balance gives
+    2F = c_c1 + c_c2 + (c_g1 + c_g2) V and the torque balance (virtual work about theta) gives
+    2 k_r theta = L [(c_c1 - c_c2) + (c_g1 - c_g2) V] (hand derivation): drive 2, with more
+    friction, lags, so y_2 < y_1 and theta < 0 in Yuan's convention."""
+    g = etel.params
+    F = 30.0
+    V = (2 * F - g.c_c1 - g.c_c2) / (g.c_g1 + g.c_g2)
+    L = g.L_b / 2
+    theta = L * ((g.c_c1 - g.c_c2) + (g.c_g1 - g.c_g2) * V) / (g.k_b1 + g.k_b2)
+    p = GantryPlant(etel, 1e-3, PlantOptions(quantise=False))
+    p.reset((0.1, 0.0, 0.0))
+    for _ in range(12000):  # 7.7 time constants M_t / (c_g1 + c_g2) = 1.55 s
+        p.step((0.0, F, F))
+    assert p.qd[1] == pytest.approx(V, rel=1e-3)
+    # tanh(V / v_s) = 1 to machine precision here; theta follows V
+    assert p.q[2] == pytest.approx(theta, rel=2e-3)
+    assert abs(p.qd[2]) < 1e-6 and abs(p.qd[0]) < 1e-6
+
+
 # ----------------------------------------------------------------------------- kinematics
 
 
