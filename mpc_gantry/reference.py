@@ -66,7 +66,7 @@ ON_PATH_TOL = 1e-12
 #: Relative tolerance of the model equation r(k+1) = A_r r(k) + B_r a(k) (rounding only).
 MODEL_RTOL = 1e-12
 #: Scale factors applied to all limits on successive tries of :func:`time_parameterise`.
-RETRY_FACTORS = (1.0, 1 - 1e-6, 1 - 1e-5, 1 - 1e-4, 1 - 1e-3, 1 - 1e-2, 0.97, 0.9)
+RETRY_FACTORS = (1.0, 1 - 1e-9, 1 - 1e-6, 1 - 1e-5, 1 - 1e-4, 1 - 1e-3, 1 - 1e-2, 0.97, 0.9)
 _BIG_X = 1e12  # finite stand-in for "no velocity bound" in the phase plane [m^2/s^2]
 
 
@@ -221,7 +221,7 @@ def yuan_limits(v: float = 0.5, a: float = 5.0, constant_feed: bool = True) -> F
     constant_feed : bool
         Also cap the speed along the path at ``v`` (the cut runs at a constant 0.5 m/s, the
         natural reading of "maximum speed 0.5 m/s"). With False only the per-axis box applies and
-        the speed along the circle varies (up to about 0.59 m/s at 45 degrees).
+        the speed along the circle varies (up to about 0.54 m/s away from the axes).
     """
     return FeedLimits(v_max=(v, v), a_max=(a, a), v_path=v if constant_feed else None)
 
