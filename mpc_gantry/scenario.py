@@ -33,11 +33,14 @@ class PathSpec:
 
 @dataclass(frozen=True)
 class FeedSpec:
-    """Per-axis feed limits: ``v_max`` [m/s], ``a_max`` [m/s^2], optional ``jerk_time`` [s]."""
+    """Per-axis feed limits: ``v_max`` [m/s], ``a_max`` [m/s^2], optional ``jerk_time`` [s],
+    optional path-speed limit ``v_path`` [m/s] and tangential acceleration ``a_path`` [m/s^2]."""
 
     v_max: tuple[float, float]
     a_max: tuple[float, float]
     jerk_time: float | None = None
+    v_path: float | None = None
+    a_path: float | None = None
 
 
 @dataclass(frozen=True)
@@ -293,6 +296,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         v_max=fd.pair("v_max", lo=0.0, unit="m/s"),
         a_max=fd.pair("a_max", lo=0.0, unit="m/s^2"),
         jerk_time=fd.number("jerk_time", None, lo=0.0, hi=1.0, lo_open=True, unit="s"),
+        v_path=fd.number("v_path", None, lo=0.0, hi=100.0, lo_open=True, unit="m/s"),
+        a_path=fd.number("a_path", None, lo=0.0, hi=1e4, lo_open=True, unit="m/s^2"),
     )
     fd.done()
 

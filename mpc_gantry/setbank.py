@@ -20,6 +20,7 @@ import json
 import math
 import time
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import numpy as np
 from scipy.linalg import solve_discrete_are
@@ -29,7 +30,7 @@ from invariant_sets.system import LinearSystem
 from mpc_gantry import __version__
 from mpc_gantry.budget import Allocation, CertifiedBounds, allocate, certified_bounds
 from mpc_gantry.disturbance import ResidualSet, residual_set
-from mpc_gantry.errors import NotCertifiableError
+from mpc_gantry.errors import CacheError, NotCertifiableError
 from mpc_gantry.models import MM_S, UM, AxisModel, SegmentGrid, SwitchedBank
 
 SCHEMA_VERSION = 1
@@ -460,15 +461,10 @@ def verify(problem: AxisProblem, A: np.ndarray, b: np.ndarray) -> dict:
     """Run the independent verifier on every model of the axis."""
     from invariant_sets.verify import verify_rci
 
-    out = verify_rci(list(problem.systems), A, b, problem.C_A, problem.C_b, problem.S_A,
-                     problem.S_b)
-    return {
-        "passed": bool(out.passed),
-        "worst_margin": float(out.worst_margin),
-        "n_lps": int(getattr(out, "n_lps", 0)),
-        "n_vertices": int(getattr(out, "n_vertices", 0)),
-        "message": str(getattr(out, "message", "")),
-    }
+    out = verify_rci(
+        A, b, list(problem.systems), problem.C_A, problem.C_b, problem.S_A, problem.S_b
+    )
+    return out.to_dict() | {"wall_time_s": float(out.wall_time_s)}
 
 
 @dataclass(frozen=True)
@@ -647,3 +643,208 @@ def check_consistency(cp, grid: SegmentGrid, head: AxisSet, beam: AxisSet, st) -
         },
     }
     return Consistency(checks=checks)
+
+
+# ---- the bank on disk -----------------------------------------------------------------------
+
+
+def _pair_metadata(pair: SetPair, scenario, machine) -> dict:
+    def axis_meta(ax: AxisSet) -> dict:
+        return {
+            "algorithm": ax.algorithm,
+            "status": ax.status,
+            "iterations": ax.iterations,
+            "facets_per_iteration": list(ax.facets),
+            "n_facets": ax.n_facets,
+            "wall_time_s": ax.wall_time_s,
+            "extents": ax.extents,
+            "verification": ax.verification,
+            "info": ax.problem.info,
+        }
+
+    g = pair.grid
+    adjacency = [[s, s + 1] for s in range(g.count - 1)]
+    return {
+        "design_key": pair.key,
+        "design_inputs": design_inputs(scenario, machine),
+        "scenario": scenario.name,
+        "machine": machine.name,
+        "grid": {"lo": g.lo, "hi": g.hi, "count": g.count, "edges": g.edges.tolist()},
+        "allocation": asdict(pair.allocation),
+        "bounds": asdict(pair.bounds),
+        "consistency": pair.consistency.checks,
+        "head": axis_meta(pair.head),
+        "beam": axis_meta(pair.beam),
+        # One beam set shared by every segment model: the set each segment hands over to is the
+        # same set, verified for each model, so every adjacent pair is switching-safe.
+        "switching": {
+            "method": "one beam set verified for every segment model",
+            "adjacency_pairs_checked": adjacency,
+            "verified": bool(pair.beam.verification["passed"]),
+        },
+    }
+
+
+def save_pair(pair: SetPair, directory: str | Path, scenario, machine) -> dict:
+    """Write the pair as a certificate bank (one file per model) with a manifest, atomically."""
+    from invariant_sets.certificate import write_bank
+    from invariant_sets.polytope import Polytope
+
+    entries = []
+    for ax in (pair.head, pair.beam):
+        pb = ax.problem
+        P = Polytope(ax.A, ax.b)
+        S = Polytope(pb.S_A, pb.S_b)
+        C = Polytope(pb.C_A, pb.C_b)
+        for i, (mdl, sys_i) in enumerate(zip(pb.models, pb.systems, strict=True)):
+            name = "head" if pb.axis == "x" else f"beam_seg{i:02d}"
+            seg = None
+            if pb.axis == "y":
+                e = pair.grid.edges
+                seg = [float(e[i]), float(e[i + 1])]
+            entries.append(
+                {
+                    "name": name,
+                    "P": P,
+                    "system": sys_i,
+                    "S": S,
+                    "C": C,
+                    "coordinates": list(mdl.state_names),
+                    "units": list(mdl.state_units),
+                    "metadata": {
+                        "axis": pb.axis,
+                        "segment": i if pb.axis == "y" else None,
+                        "segment_interval_m": seg,
+                        "x_bar_m": mdl.x_bar_m,
+                        "inputs": list(mdl.input_names),
+                        "input_units": list(mdl.input_units),
+                        "known_inputs": list(mdl.known_names),
+                        "known_units": list(mdl.known_units),
+                        "disturbance": list(mdl.residual_names),
+                        "disturbance_units": list(mdl.residual_units),
+                        "design_key": pair.key,
+                        "scenario": scenario.name,
+                        "machine": machine.name,
+                        "Ts_s": mdl.Ts,
+                    },
+                    "algorithm": ax.algorithm,
+                    "verification": ax.verification,
+                }
+            )
+    return write_bank(directory, entries, bank_metadata=_pair_metadata(pair, scenario, machine))
+
+
+def _problems_for(scenario, machine, meta: dict):
+    """Rebuild the axis problems from the scenario and compare them with what the bank stored."""
+    cp = machine.control_params()
+    st = scenario.sets
+    grid = SegmentGrid(st.seg_lo, st.seg_hi, st.seg_count)
+    alloc = Allocation(**meta["allocation"])
+    bank = SwitchedBank.build(cp, scenario.Ts, grid)
+    v_x, v_y = scenario.feed.v_max
+    a_x, a_y = scenario.feed.a_max
+    head = head_problem(cp, bank.head, alloc, v_x, a_x, meta["head"]["info"]["w_head_m_s2"])
+    beam = beam_problem(cp, bank, alloc, v_y, a_y, meta["beam"]["info"]["f_bar_N"],
+                        st.w_contract, st.beam_margin)
+    return grid, alloc, head, beam
+
+
+def load_pair(directory: str | Path, scenario, machine) -> SetPair:
+    """Load a bank written by :func:`save_pair` for this scenario and machine.
+
+    Raises
+    ------
+    CacheError
+        The bank is corrupted, of another schema, or stale (computed for other inputs).
+    """
+    from invariant_sets.certificate import CertificateError, read_bank
+
+    try:
+        bank = read_bank(directory)
+    except CertificateError as exc:
+        raise CacheError(str(exc)) from None
+    meta = bank.manifest.get("bank_metadata") or bank.manifest.get("metadata") or {}
+    key = design_key(scenario, machine)
+    if meta.get("design_key") != key:
+        raise CacheError(
+            f"{directory}: stale set bank (built for design {str(meta.get('design_key'))[:12]}, "
+            f"this scenario needs {key[:12]}); rebuild it with `mpc-gantry sets build`"
+        )
+    grid, alloc, hp, bp = _problems_for(scenario, machine, meta)
+    certs = {c.metadata["caller"]["axis"] + str(c.metadata["caller"]["segment"]): c
+             for c in bank.certificates}
+    axes = []
+    for pb, m in ((hp, meta["head"]), (bp, meta["beam"])):
+        idx = [None] if pb.axis == "x" else list(range(len(pb.systems)))
+        first = None
+        for i, sys_i in zip(idx, pb.systems, strict=True):
+            c = certs.get(pb.axis + str(i))
+            if c is None:
+                raise CacheError(f"{directory}: the bank lacks the {pb.axis}-axis set {i}")
+            for name in ("F", "G", "E_a", "E_w", "W_A", "W_b", "U_A", "U_b", "a_max"):
+                if not np.allclose(c.arrays[name], getattr(sys_i, name), rtol=1e-10, atol=1e-12):
+                    raise CacheError(
+                        f"{c.path}: stored {name} differs from the model this toolbox builds "
+                        "(stale or edited bank); rebuild it with `mpc-gantry sets build`"
+                    )
+            if first is None:
+                first = c
+            elif not (np.array_equal(c.arrays["A"], first.arrays["A"])
+                      and np.array_equal(c.arrays["b"], first.arrays["b"])):
+                raise CacheError(f"{c.path}: the shared beam set differs between segments")
+        axes.append(
+            AxisSet(
+                problem=pb,
+                A=first.arrays["A"],
+                b=first.arrays["b"],
+                algorithm=m["algorithm"],
+                status=m["status"],
+                iterations=m["iterations"],
+                facets=tuple(m["facets_per_iteration"]),
+                wall_time_s=m["wall_time_s"],
+                verification=m["verification"],
+                extents=m["extents"],
+            )
+        )
+    return SetPair(
+        head=axes[0],
+        beam=axes[1],
+        allocation=alloc,
+        bounds=CertifiedBounds(**meta["bounds"]),
+        consistency=Consistency(checks=meta["consistency"]),
+        key=key,
+        grid=grid,
+    )
+
+
+def default_cache_dir() -> Path:
+    """Where set banks are cached: ``$MPC_GANTRY_CACHE`` or ``~/.cache/mpc-gantry/sets``."""
+    import os
+
+    root = os.environ.get("MPC_GANTRY_CACHE")
+    return Path(root) if root else Path.home() / ".cache" / "mpc-gantry" / "sets"
+
+
+def get_pair(scenario, machine, cache_dir: str | Path | None = None, progress=None,
+             rebuild: bool = False) -> tuple[SetPair, str]:
+    """The verified set pair of a scenario, from the cache when nothing changed.
+
+    Returns
+    -------
+    pair : SetPair
+    origin : str
+        ``"cache"`` or ``"built"`` (and why a cached bank was refused, if it was).
+    """
+    cache = Path(cache_dir) if cache_dir else default_cache_dir()
+    key = design_key(scenario, machine)
+    d = cache / f"{scenario.name}-{key[:16]}"
+    note = ""
+    if d.exists() and not rebuild:
+        try:
+            return load_pair(d, scenario, machine), "cache"
+        except CacheError as exc:
+            note = f" (cached bank refused: {exc})"
+    pair = compute_pair(scenario, machine, progress=progress)
+    d.parent.mkdir(parents=True, exist_ok=True)
+    save_pair(pair, d, scenario, machine)
+    return pair, "built" + note
