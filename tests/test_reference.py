@@ -424,3 +424,74 @@ def test_zoh_reference_refuses_arcs():
     with pytest.raises(InputError) as exc:
         time_parameterise(yuan_circle(), yuan_limits(), TS, kind="zoh")
     assert exc.value.field == "kind"
+
+
+# ------------------------------------------------------------------- optimality, G1 paths
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.floats(0.005, 0.3), st.floats(-math.pi, math.pi), st.floats(0.05, 3.0),
+       st.floats(1.0, 40.0))
+def test_line_profile_is_the_bang_bang_optimum(L, ang, V, A):
+    """Along a line at 45 degrees off an axis the per-axis limits scale by 1/|t_i|; the
+    time-optimal profile is bang-coast-bang with a hand-computable duration."""
+    t = np.array([math.cos(ang), math.sin(ang)])
+    path = Path([Line((0.0, 0.0), tuple(L * t))])
+    lim = FeedLimits(v_max=(V, V), a_max=(A, A))
+    Vs = V / np.max(np.abs(t))
+    As = A / np.max(np.abs(t))
+    # The grid interval that holds a switch (accelerate -> cruise -> brake) cannot follow the
+    # optimum inside it: each of the two switches can cost up to about 2 ds / V.
+    ds = max(min(L / 500, Vs**2 / As / 100), L / 5000)
+    tr = time_parameterise(path, lim, TS, ds=ds)
+    assert_valid(tr, lim)
+    T = L / Vs + Vs / As if L >= Vs**2 / As else 2.0 * math.sqrt(L / As)
+    assert tr.duration >= T + 10 * TS - TS  # never faster than the optimum (up to sampling)
+    assert tr.duration <= T + 10 * TS + TS + 4 * ds / Vs
+
+
+@settings(max_examples=8, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.floats(0.005, 0.1), st.floats(0.01, 0.2), st.floats(-4.0, 4.0)),
+        min_size=1, max_size=3,
+    ),
+    st.floats(0.1, 1.0), st.floats(2.0, 20.0), st.one_of(st.none(), st.floats(0.05, 1.0)),
+)
+def test_tangent_continuous_line_arc_paths(pieces, V, A, v_path):
+    """Random G1 paths (line, tangent arc, line, ...): limits, rest, on-path, model."""
+    segs = []
+    p = np.zeros(2)
+    heading = 0.3
+    for length, rho, sweep in pieces:
+        t = np.array([math.cos(heading), math.sin(heading)])
+        segs.append(Line(p, p + length * t))
+        p = p + length * t
+        if abs(sweep) < 0.05:
+            continue
+        side = 1.0 if sweep > 0 else -1.0
+        c = p + side * rho * np.array([-t[1], t[0]])
+        th0 = math.atan2(p[1] - c[1], p[0] - c[0])
+        arc = Arc(c, rho, th0, sweep)
+        segs.append(arc)
+        p = arc.end
+        heading += sweep
+    path = Path(segs)
+    assert path.corners == ()
+    lim = FeedLimits(v_max=(V, V), a_max=(A, A), v_path=v_path)
+    tr = time_parameterise(path, lim, TS, ds=5e-4)
+    assert_valid(tr, lim)
+    if v_path is not None:
+        assert np.hypot(tr.v[:, 0], tr.v[:, 1]).max() <= v_path
+
+
+def test_constant_speed_circle_lap_time():
+    # Feed cap far below what the axes allow on this circle: one lap at v_path exactly.
+    rho, vp = 0.1, 0.2  # v^2/rho = 0.4 m/s^2 << 10
+    arc = Arc((0.0, 0.0), rho, 0.0, 2 * math.pi)
+    path = Path([Line((rho, -0.05), (rho, 0.0)), arc, Line((rho, 0.0), (rho, 0.05))])
+    lim = FeedLimits(v_max=(1.0, 1.0), a_max=(10.0, 10.0), v_path=vp)
+    tr = time_parameterise(path, lim, TS)
+    assert_valid(tr, lim)
+    on = (tr.s > path.breaks[1]) & (tr.s < path.breaks[2])
+    assert abs(on.sum() * TS - 2 * math.pi * rho / vp) <= 2 * TS
