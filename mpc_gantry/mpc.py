@@ -237,7 +237,7 @@ class MPCSettings:
     Q: Any = 1.0
     R: Any = 1e-3
     Rd: Any = None
-    soft_weight: float = 1e5
+    soft_weight: float = 1e3
     later_rows: Literal["all", "none"] | tuple[int, ...] = "all"
     later_mixed: bool = True
     constrain_sets: bool = True
@@ -1054,8 +1054,11 @@ class CvxpyAxisQP:
             cons.append(z[i + 1] == F @ z[i] + G @ u[i] + E_a @ self.a[i])
             cost += cp.quad_form(H @ z[i + 1], mpc.Q) + cp.quad_form(u[i], mpc.R)
             if mpc.Rd is not None:
-                prev = self.u_prev if i == 0 else u[i - 1]
-                cost += cp.quad_form(u[i] - prev, mpc.Rd)
+                if i == 0:
+                    # Expanded (constant term dropped) so that the problem stays DPP.
+                    cost += cp.quad_form(u[0], mpc.Rd) - 2 * (mpc.Rd @ self.u_prev) @ u[0]
+                else:
+                    cost += cp.quad_form(u[i] - u[i - 1], mpc.Rd)
             cons.append(mpc.U_A @ u[i] <= mpc.U_b)
         lay = mpc._layout
         if st.constrain_sets:

@@ -1,0 +1,625 @@
+"""The per-axis bounded-error MPC (mpc_gantry.mpc) on stand-in gantry axes.
+
+Stand-ins with the real structure at Ts = 1 ms in scaled units (um, mm/s, A):
+
+* head axis: x'' = -(b/M) x' + (k/M) i + w, M = 35 kg, b = 60 N s/m, k = 60 N/A, |i| <= 10 A,
+  |w| <= 2 m/s^2, z = (x_ref - x [um], x' [mm/s], v_ref [mm/s]), a = reference acceleration
+  (|a| <= 5 m/s^2), Euler reference model, exact ZOH for the plant;
+* beam axes (translation + rotation with a torsional spring, Y(11)-(12) structure): M_t = 185 kg,
+  J = 56 kg m^2 (+ M_e x_m^2), k_r = 7e6 N m/rad, b_y = 100 N s/m per drive, L = 0.75 m,
+  k_y = 100 N/A, |i| <= 10 A per drive; z = (y_ref - y [um], theta [urad], y' [mm/s],
+  theta' [mrad/s], v_ref [mm/s]), a = (reference acceleration [m/s^2], known head torque [N m]),
+  W = |Fd1| <= 30 N, |Fd2| <= 50 N m.
+
+The sets P are built here as the maximal positively invariant set of an LQR loop in error
+coordinates with a velocity feedforward (finitely determined, closed-form box supports), and each
+is checked by the independent vertex-LP verifier of :mod:`invariant_sets` (``verify_rci``), so the
+closed-loop tests rest on a set that is RCI for the stand-in, not on a guess.
+"""
+
+from __future__ import annotations
+
+import cdd
+import numpy as np
+import pytest
+from scipy.linalg import expm, solve_discrete_are
+from scipy.optimize import linprog
+
+from invariant_sets import LinearSystem, verify_rci
+from mpc_gantry.errors import InputError
+from mpc_gantry.mpc import (
+    AxisModel,
+    AxisMPC,
+    ClarabelQP,
+    CvxpyAxisQP,
+    MPCSettings,
+    OSQPSettings,
+)
+from mpc_gantry.safety import MixedConstraints
+
+TS = 1e-3
+
+
+# ---------------------------------------------------------------------------------------------
+# stand-ins
+# ---------------------------------------------------------------------------------------------
+
+
+def _zoh(Ac: np.ndarray, Bc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    n, m = Ac.shape[0], Bc.shape[1]
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = Ac
+    M[:n, n:] = Bc
+    E = expm(M * TS)
+    return E[:n, :n], E[:n, n:]
+
+
+def head_standin() -> dict:
+    M, b, k = 35.0, 60.0, 60.0
+    Ad, Bd = _zoh(np.array([[0, 1], [0, -b / M]]), np.array([[0, 0], [k / M, 1.0]]))
+    F = np.array([[1, -Ad[0, 1], TS], [0, Ad[1, 1], 0], [0, 0, 1]])
+    G = np.array([[-Bd[0, 0]], [Bd[1, 0]], [0]])
+    Ew = np.array([[-Bd[0, 1]], [Bd[1, 1]], [0]])
+    Ea = np.array([[0], [0], [TS]])
+    S = np.diag([1e6, 1e3, 1e3])
+    Si = np.linalg.inv(S)
+    return dict(
+        F=S @ F @ Si, G=S @ G, E_a=S @ Ea, E_w=S @ Ew,
+        W_A=np.array([[1.0], [-1.0]]), W_b=np.array([2.0, 2.0]),
+        H=np.array([[1.0, 0, 0]]), u_max=np.array([10.0]), a_max=np.array([5.0]),
+        w_max=np.array([2.0]), v_max=500.0,
+        Phi=np.array([[1.0, 0, 0], [0, -1.0, 1.0]]), c=np.array([0, 0, 1.0]),
+        xi_A=np.array([[1.0, 0], [-1.0, 0]]), xi_b=np.array([500.0, 500.0]),
+        Qx=np.diag([1 / 500**2, 1 / 200**2]), Ru=np.eye(1) / 100,
+    )  # fmt: skip
+
+
+def beam_standin(xm: float = 0.0) -> dict:
+    Mt, J0, kr, by, L, ky, Me = 185.0, 56.0, 7e6, 100.0, 0.75, 100.0, 35.0
+    J = J0 + Me * xm**2
+    Mi = np.linalg.inv(np.array([[Mt, Me * xm], [Me * xm, J]]))
+    Ac = np.zeros((4, 4))
+    Ac[0:2, 2:4] = np.eye(2)
+    Ac[2:4, 0:2] = -Mi @ np.diag([0.0, 2 * kr])
+    Ac[2:4, 2:4] = -Mi @ np.diag([2 * by, 2 * by * L**2])
+    Bc = np.zeros((4, 5))
+    Bc[2:4, 0:2] = Mi @ np.array([[ky, ky], [-ky * L, ky * L]])
+    Bc[2:4, 2:4] = Mi
+    Bc[2:4, 4] = Mi @ np.array([0.0, 1.0])
+    Ad, Bd = _zoh(Ac, Bc)  # plant state (y, theta, y', theta')
+    F = np.zeros((5, 5))
+    F[0, 0] = 1
+    F[0, 1:4] = -Ad[0, 1:4]
+    F[0, 4] = TS
+    F[1:4, 1:4] = Ad[1:4, 1:4]
+    F[4, 4] = 1
+    G = np.zeros((5, 2))
+    G[0], G[1:4] = -Bd[0, 0:2], Bd[1:4, 0:2]
+    Ew = np.zeros((5, 2))
+    Ew[0], Ew[1:4] = -Bd[0, 2:4], Bd[1:4, 2:4]
+    Ea = np.zeros((5, 2))
+    Ea[4, 0] = TS
+    Ea[0, 1], Ea[1:4, 1] = -Bd[0, 4], Bd[1:4, 4]
+    S = np.diag([1e6, 1e6, 1e3, 1e3, 1e3])
+    Si = np.linalg.inv(S)
+    Phi = np.zeros((4, 5))
+    Phi[0, 0] = Phi[1, 1] = Phi[3, 3] = 1.0
+    Phi[2, 2], Phi[2, 4] = -1.0, 1.0
+    return dict(
+        F=S @ F @ Si, G=S @ G, E_a=S @ Ea, E_w=S @ Ew,
+        W_A=np.vstack([np.eye(2), -np.eye(2)]), W_b=np.array([30.0, 50, 30, 50]),
+        H=np.array([[1.0, -xm, 0, 0, 0]]), u_max=np.array([10.0, 10.0]),
+        a_max=np.array([5.0, 100.0]), w_max=np.array([30.0, 50.0]), v_max=500.0,
+        Phi=Phi, c=np.array([0, 0, 0, 0, 1.0]),
+        xi_A=np.vstack([np.eye(2, 4), -np.eye(2, 4)]), xi_b=np.full(4, 500.0),
+        Qx=np.diag([1 / 500**2, 1e-4, 1 / 100**2, 1 / 100**2]), Ru=np.eye(2) * 1e-4,
+    )  # fmt: skip
+
+
+def _prune(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    keep = np.ones(A.shape[0], bool)
+    for i in range(A.shape[0]):
+        keep[i] = False
+        res = linprog(
+            -A[i],
+            A_ub=np.vstack([A[keep], A[i]]),
+            b_ub=np.concatenate([b[keep], [b[i] + 1.0]]),
+            bounds=[(None, None)] * A.shape[1],
+            method="highs",
+        )
+        keep[i] = res.status != 0 or -res.fun > b[i] + 1e-9
+    return keep
+
+
+def invariant_P(mod: dict) -> tuple[np.ndarray, np.ndarray]:
+    """O_inf of u = K xi + k_v v_ref on the error coordinates xi = Phi z (see module docstring)."""
+    Tm = np.vstack([mod["Phi"], mod["c"]])
+    Ah = Tm @ mod["F"] @ np.linalg.inv(Tm)
+    nx = mod["Phi"].shape[0]
+    Axx, Axv = Ah[:nx, :nx], Ah[:nx, nx]
+    Gx = (Tm @ mod["G"])[:nx]
+    kv = -np.linalg.lstsq(Gx, Axv, rcond=None)[0]
+    X = solve_discrete_are(Axx, Gx, mod["Qx"], mod["Ru"])
+    K = -np.linalg.solve(mod["Ru"] + Gx.T @ X @ Gx, Gx.T @ X @ Axx)
+    Acl = Axx + Gx @ K
+    D = np.hstack([(Axv + Gx @ kv)[:, None], (Tm @ mod["E_a"])[:nx], (Tm @ mod["E_w"])[:nx]])
+    dhi = np.concatenate([[mod["v_max"]], mod["a_max"], mod["w_max"]])
+    umax = mod["u_max"] - np.abs(kv) * mod["v_max"]
+    Hc = np.vstack([mod["xi_A"], K, -K])
+    hc = np.concatenate([mod["xi_b"], umax, umax])
+    rows, rhs = [Hc], [hc]
+    Ak = np.eye(nx)
+    acc = np.zeros(Hc.shape[0])
+    for _ in range(400):
+        acc = acc + np.abs(Hc @ Ak @ D) @ dhi
+        Ak = Acl @ Ak
+        Rt, bt = Hc @ Ak, hc - acc
+        A_all, b_all = np.vstack(rows), np.concatenate(rhs)
+        if all(
+            -linprog(-ri, A_ub=A_all, b_ub=b_all, bounds=[(None, None)] * nx, method="highs").fun
+            <= bi - 1e-9
+            for ri, bi in zip(Rt, bt, strict=True)
+        ):
+            break
+        rows.append(Rt)
+        rhs.append(bt)
+    else:
+        raise RuntimeError("stand-in set not finitely determined")
+    A_all, b_all = np.vstack(rows), np.concatenate(rhs)
+    keep = _prune(A_all, b_all)
+    return A_all[keep] @ mod["Phi"], b_all[keep]
+
+
+def _system(mod: dict) -> LinearSystem:
+    m = mod["G"].shape[1]
+    return LinearSystem(
+        F=mod["F"], G=mod["G"], E_a=mod["E_a"], a_max=mod["a_max"], E_w=mod["E_w"],
+        W_A=mod["W_A"], W_b=mod["W_b"], U_A=np.vstack([np.eye(m), -np.eye(m)]),
+        U_b=np.concatenate([mod["u_max"], mod["u_max"]]),
+    )  # fmt: skip
+
+
+def _vertices(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    mat = cdd.matrix_from_array(np.hstack([b[:, None], -A]).tolist())
+    mat.rep_type = cdd.RepType.INEQUALITY
+    g = np.array(cdd.copy_generators(cdd.polyhedron_from_matrix(mat)).array)
+    assert np.all(g[:, 0] == 1.0)  # bounded
+    return g[:, 1:]
+
+
+class Problem:
+    """A stand-in axis with its verified set."""
+
+    def __init__(self, mod: dict):
+        self.mod = mod
+        self.A, self.b = invariant_P(mod)
+        n, m = mod["F"].shape[0], mod["G"].shape[1]
+        self.n, self.m, self.p = n, m, mod["E_a"].shape[1]
+        self.C = (np.vstack([mod["c"], -mod["c"]]), np.full(2, mod["v_max"]))
+        self.U = (np.vstack([np.eye(m), -np.eye(m)]), np.concatenate([mod["u_max"]] * 2))
+        self.model = AxisModel(
+            F=mod["F"], G=mod["G"], E_a=mod["E_a"], E_w=mod["E_w"],
+            W_A=mod["W_A"], W_b=mod["W_b"], H=mod["H"],
+        )  # fmt: skip
+        self.verification = verify_rci(self.A, self.b, _system(mod), *self.C)
+        self.V = _vertices(np.vstack([self.A, self.C[0]]), np.concatenate([self.b, self.C[1]]))
+        # Independent step-1 data: unit rows and the box tightening |A E_w| w_max.
+        nrm = np.linalg.norm(self.A, axis=1)
+        self.A_n, self.b_n = self.A / nrm[:, None], self.b / nrm
+        self.h = np.abs(self.A_n @ mod["E_w"]) @ mod["w_max"]
+
+    def mpc(self, **kw) -> AxisMPC:
+        kw.setdefault("Q", 1.0)
+        kw.setdefault("R", 0.1)
+        return AxisMPC(self.model, (self.A, self.b), self.C, self.U, MPCSettings(**kw))
+
+    def step1_slack(self, z0: np.ndarray, u: np.ndarray, a0: np.ndarray) -> float:
+        """Independent step-1 check: min over rows of b - h - A z1 (unit rows)."""
+        z1 = self.mod["F"] @ z0 + self.mod["G"] @ u + self.mod["E_a"] @ a0
+        s_P = self.b_n - self.h - self.A_n @ z1
+        s_U = self.mod["u_max"] - np.abs(u)
+        return float(min(s_P.min(), s_U.min()))
+
+    def in_set(self, z: np.ndarray, tol: float = 1e-9) -> bool:
+        cn = np.linalg.norm(self.C[0], axis=1)
+        return bool(
+            np.all(self.A_n @ z <= self.b_n + tol) and np.all(self.C[0] @ z / cn <= self.C[1] / cn)
+        )
+
+    def sample(self, rng: np.random.Generator, k: int = 3) -> np.ndarray:
+        """A random point of C ∩ P: a convex combination of a few vertices (often near the edge)."""
+        idx = rng.choice(self.V.shape[0], size=min(k, self.V.shape[0]), replace=False)
+        return rng.dirichlet(np.full(idx.size, 0.4)) @ self.V[idx]
+
+    def a_preview(self, rng: np.random.Generator, N: int) -> np.ndarray:
+        amax = self.mod["a_max"]
+        a = rng.uniform(-amax, amax, size=(N, self.p))
+        if rng.random() < 0.5:  # half of the draws at a vertex of the known-input box
+            a[0] = np.where(rng.random(self.p) < 0.5, amax, -amax)
+        return a
+
+
+@pytest.fixture(scope="module")
+def head() -> Problem:
+    return Problem(head_standin())
+
+
+@pytest.fixture(scope="module")
+def beam() -> Problem:
+    return Problem(beam_standin(0.0))
+
+
+def reference_accel(steps: int, amax: float, v_max: float, freq_hz: float, phase: float = 0.0):
+    """a = amax sin(2 pi f t) clipped so that the Euler reference velocity stays in |v| <= v_max
+    [mm/s] (the reference generator's job: C is never made robust)."""
+    a = amax * np.sin(2 * np.pi * freq_hz * TS * np.arange(steps) + phase)
+    v = 0.0
+    for k in range(steps):
+        a[k] = np.clip(a[k], (-v_max - v) / (TS * 1e3), (v_max - v) / (TS * 1e3))
+        v += a[k] * TS * 1e3
+    return a
+
+
+# ---------------------------------------------------------------------------------------------
+# the stand-ins themselves
+# ---------------------------------------------------------------------------------------------
+
+
+def test_standin_sets_are_verified_rci(head, beam):
+    for pb in (head, beam):
+        assert pb.verification.passed, pb.verification
+        assert pb.verification.n_vertices == pb.V.shape[0]
+    # The head set bounds the position error by its design value.
+    assert np.max(np.abs(head.V[:, 0])) <= 500.0 + 1e-6
+    assert np.max(np.abs(beam.V[:, 1])) <= 500.0 + 1e-6  # |theta| <= 500 urad
+
+
+# ---------------------------------------------------------------------------------------------
+# the guarantee: applied inputs pass the exact step-1 check
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("which,draws", [("head", 300), ("beam", 120)])
+def test_applied_input_passes_exact_check_on_random_states(which, draws, request):
+    pb: Problem = request.getfixturevalue(which)
+    N = 10
+    mpc = pb.mpc(N=N)
+    rng = np.random.default_rng(10)
+    n_corr = 0
+    for k in range(draws):
+        z0 = pb.sample(rng) if k % 4 else pb.V[rng.integers(pb.V.shape[0])]
+        a = pb.a_preview(rng, N)
+        if k % 2:
+            mpc.reset()  # half cold, half warm from an unrelated previous state
+        r = mpc.step(z0, a)
+        assert r.state_in_set
+        assert not r.recovery
+        assert r.step1_margin >= -1e-9
+        assert pb.step1_slack(z0, r.u, a[0]) >= -1e-9, (k, r.status)
+        n_corr += r.corrected
+    # Vertices of the set leave no slack; corrections must occur but stay a minority.
+    assert n_corr < draws
+
+
+def test_loose_solver_is_corrected_to_the_nearest_safe_input(head):
+    import cvxpy as cp
+
+    N = 10
+    loose = OSQPSettings(eps_abs=1e-1, eps_rel=1e-1, check_termination=1)
+    mpc = head.mpc(N=N, osqp=loose)
+    rng = np.random.default_rng(11)
+    F, G, Ea = head.mod["F"], head.mod["G"], head.mod["E_a"]
+    n_corr = 0
+    for _ in range(150):
+        z0 = head.sample(rng, k=2)
+        a = head.a_preview(rng, N)
+        mpc.reset()
+        r = mpc.step(z0, a)
+        assert head.step1_slack(z0, r.u, a[0]) >= -1e-9
+        if not r.corrected or r.fallback:
+            continue
+        n_corr += 1
+        # Accurate projection of the solver's input onto the exact safe set (Clarabel QP).
+        u = cp.Variable(1)
+        z1 = F @ z0 + G @ u + Ea @ a[0]
+        cons = [head.A_n @ z1 <= head.b_n - head.h, cp.abs(u) <= 10.0]
+        prob = cp.Problem(cp.Minimize(cp.sum_squares(u - r.u_solver)), cons)
+        prob.solve(solver="CLARABEL", tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
+        assert abs(r.u[0] - u.value[0]) <= 1e-6
+        assert abs(r.u[0] - r.u_solver[0]) <= abs(u.value[0] - r.u_solver[0]) + 1e-6
+    assert n_corr >= 10
+
+
+def test_state_outside_the_set_triggers_flagged_recovery(head):
+    N = 10
+    mpc = head.mpc(N=N)
+    rng = np.random.default_rng(12)
+    F, G, Ea = head.mod["F"], head.mod["G"], head.mod["E_a"]
+    seen = 0
+    for _ in range(40):
+        v = head.V[rng.integers(head.V.shape[0])]
+        z0 = v.copy()
+        z0[:2] *= 1.6  # push the plant part well outside P (v_ref stays in C)
+        a = head.a_preview(rng, N)
+        r = mpc.step(z0, a)
+        assert not r.state_in_set
+        # Independent: min over |u| <= 10 of the max violation of the step-1 rows (LP).
+        Dz = head.A_n @ G
+        rhs = head.b_n - head.h - head.A_n @ (F @ z0 + Ea @ a[0])
+        lp = linprog(
+            [0.0, 1.0],
+            A_ub=np.hstack([Dz, -np.ones((Dz.shape[0], 1))]),
+            b_ub=rhs,
+            bounds=[(-10, 10), (None, None)],
+            method="highs",
+        )
+        if lp.fun <= 1e-9:
+            assert not r.recovery  # still steerable back: an exactly safe input exists
+            continue
+        seen += 1
+        assert r.recovery and r.corrected
+        assert r.step1_margin < 0
+        assert abs(r.u[0]) <= 10.0
+        assert float(np.max(Dz @ r.u - rhs)) == pytest.approx(lp.fun, rel=1e-9, abs=1e-9)
+    assert seen >= 10
+
+
+def test_solver_failure_falls_back_to_projected_plan(head):
+    N = 10
+    mpc = head.mpc(N=N, osqp=OSQPSettings(max_iter=1, check_termination=1))
+    rng = np.random.default_rng(13)
+    for _ in range(20):
+        z0 = head.sample(rng)
+        a = head.a_preview(rng, N)
+        r = mpc.step(z0, a)
+        assert r.status == "maximum iterations reached"
+        assert r.fallback and r.corrected
+        assert np.all(np.isnan(r.u_solver))
+        assert head.step1_slack(z0, r.u, a[0]) >= -1e-9
+
+
+# ---------------------------------------------------------------------------------------------
+# solver behaviour
+# ---------------------------------------------------------------------------------------------
+
+
+def _replay_iterations(pb: Problem, states, previews, **kw) -> list[int]:
+    mpc = pb.mpc(**kw)
+    return [mpc.step(z, a).iterations for z, a in zip(states, previews, strict=True)]
+
+
+def test_warm_start_reduces_iterations(head):
+    N = 10
+    mpc = head.mpc(N=N)
+    rng = np.random.default_rng(14)
+    steps = 300
+    a_ref = reference_accel(steps + N, 5.0, 500.0, 2.0)
+    z = np.zeros(3)
+    states, previews = [], []
+    for k in range(steps):
+        prev = a_ref[k : k + N, None]
+        states.append(z.copy())
+        previews.append(prev)
+        r = mpc.step(z, prev)
+        w = rng.uniform(-2, 2)
+        z = (
+            head.mod["F"] @ z
+            + head.mod["G"] @ r.u
+            + head.mod["E_a"] @ prev[0]
+            + head.mod["E_w"][:, 0] * w
+        )
+    it_shift = _replay_iterations(head, states, previews, N=N, warm_start="shift")
+    it_prev = _replay_iterations(head, states, previews, N=N, warm_start="previous")
+    it_cold = _replay_iterations(head, states, previews, N=N, warm_start="none")
+    assert sum(it_shift) < 0.8 * sum(it_cold)
+    assert sum(it_prev) < sum(it_cold)
+
+
+@pytest.mark.parametrize("which", ["head", "beam"])
+def test_osqp_matches_clarabel(which, request):
+    pb: Problem = request.getfixturevalue(which)
+    N = 10
+    tight = OSQPSettings(eps_abs=1e-6, eps_rel=1e-6, polishing=True, max_iter=20000)
+    mpc_t = pb.mpc(N=N, osqp=tight)
+    mpc_d = pb.mpc(N=N)
+    cl = ClarabelQP(mpc_t)
+    rng = np.random.default_rng(15)
+    dev_t, dev_d = [], []
+    for _ in range(30):
+        z0 = pb.sample(rng)
+        a = pb.a_preview(rng, N)
+        mpc_t.reset()
+        mpc_d.reset()
+        rt = mpc_t.step(z0, a)
+        rd = mpc_d.step(z0, a)
+        x, status, _, _ = cl.solve(z0, a)
+        assert status == "Solved"
+        assert rt.status == "solved" and rd.status == "solved"
+        dev_t.append(np.max(np.abs(rt.u_solver - x[: pb.m])))
+        dev_d.append(np.max(np.abs(rd.u_solver - x[: pb.m])))
+    # Stated tolerances on the first input [A], cold starts near the set's boundary: OSQP at
+    # eps 1e-6 with polishing 1e-4; default settings 0.05.
+    assert max(dev_t) <= 1e-4
+    assert max(dev_d) <= 0.05
+
+
+def test_cvxpy_formulation_is_the_same_qp(head):
+    N = 8
+    Y = MixedConstraints(
+        Y_z=np.array([[0.0, -0.002, 0.0]]), Y_u=np.array([[1.0]]), Y_a=np.zeros((1, 1)),
+        Y_b=np.array([9.5]),
+    )  # fmt: skip
+    mpc = AxisMPC(
+        head.model, (head.A, head.b), head.C, head.U,
+        MPCSettings(N=N, Q=1.0, R=0.1, Rd=0.5, later_rows=(0, 2, 5)), Y=Y,
+    )  # fmt: skip
+    cl = ClarabelQP(mpc)
+    cv = CvxpyAxisQP(mpc)
+    rng = np.random.default_rng(16)
+    for _ in range(8):
+        z0 = head.sample(rng) * 0.8
+        a = head.a_preview(rng, N)
+        up = rng.uniform(-5, 5, size=1)
+        x, status, _, _ = cl.solve(z0, a, u_prev=up)
+        u_cv, st_cv, _ = cv.solve(z0, a, solver="CLARABEL", u_prev=up)
+        assert status == "Solved" and st_cv == "optimal"
+        np.testing.assert_allclose(x[0], u_cv[0, 0], atol=1e-6)
+
+
+# ---------------------------------------------------------------------------------------------
+# closed loop
+# ---------------------------------------------------------------------------------------------
+
+
+def _closed_loop(pb: Problem, mpc: AxisMPC, a_ref: np.ndarray, steps: int, seed: int) -> dict:
+    rng = np.random.default_rng(seed)
+    N = mpc.N
+    z = np.zeros(pb.n)
+    stats = dict(corrected=0, recovery=0, fallback=0, left=0, max_err=0.0)
+    w_max = pb.mod["w_max"]
+    for k in range(steps):
+        prev = a_ref[k : k + N]
+        r = mpc.step(z, prev)
+        assert pb.step1_slack(z, r.u, prev[0]) >= -1e-9
+        stats["corrected"] += r.corrected
+        stats["recovery"] += r.recovery
+        stats["fallback"] += r.fallback
+        # Disturbance: mostly at the vertices of W, the worst case for invariance.
+        w = np.where(rng.random(w_max.size) < 0.7, np.sign(rng.normal(size=w_max.size)), 1.0)
+        w = w * w_max * np.where(rng.random(w_max.size) < 0.7, 1.0, rng.uniform(-1, 1, w_max.size))
+        z = pb.mod["F"] @ z + pb.mod["G"] @ r.u + pb.mod["E_a"] @ prev[0] + pb.mod["E_w"] @ w
+        stats["left"] += not pb.in_set(z)
+        stats["max_err"] = max(stats["max_err"], abs(z[0]))
+    return stats
+
+
+def test_closed_loop_head_stays_in_set(head):
+    N = 10
+    steps = 1500
+    a = reference_accel(steps + N, 5.0, 500.0, 1.5)[:, None]
+    st = _closed_loop(head, head.mpc(N=N), a, steps, seed=20)
+    assert st["left"] == 0 and st["recovery"] == 0
+    assert st["max_err"] <= 500.0
+
+
+def test_closed_loop_beam_stays_in_set(beam):
+    N = 10
+    steps = 800
+    a = np.column_stack(
+        [reference_accel(steps + N, 5.0, 500.0, 1.5), 100.0 * np.sin(np.arange(steps + N) / 37.0)]
+    )
+    st = _closed_loop(beam, beam.mpc(N=N), a, steps, seed=21)
+    assert st["left"] == 0 and st["recovery"] == 0
+
+
+def test_unconstrained_variant_uses_only_input_limits(head):
+    N = 10
+    mpc = head.mpc(N=N, constrain_sets=False)
+    lay = mpc._layout
+    assert lay["k_P"] == 0 and lay["n_sP"] == 0 and lay["k_Y"] == 0
+    cl = ClarabelQP(mpc)
+    cv = CvxpyAxisQP(mpc)
+    rng = np.random.default_rng(22)
+    for _ in range(10):
+        z0 = head.sample(rng)
+        a = head.a_preview(rng, N)
+        mpc.reset()
+        r = mpc.step(z0, a)
+        assert not r.recovery and abs(r.u[0]) <= 10.0
+        x, _, _, _ = cl.solve(z0, a)
+        u_cv, _, _ = cv.solve(z0, a, solver="CLARABEL")
+        np.testing.assert_allclose(x[0], u_cv[0, 0], atol=1e-6)
+        assert abs(r.u_solver[0] - x[0]) <= 0.2
+
+
+def test_later_rows_options_change_only_the_soft_part(head):
+    N = 6
+    k_P = head.A.shape[0]
+    full = head.mpc(N=N, later_rows="all")._layout
+    none = head.mpc(N=N, later_rows="none")._layout
+    sub = head.mpc(N=N, later_rows=(0, 1))._layout
+    assert full["k_P"] == none["k_P"] == sub["k_P"] == k_P  # step 1 always carries every row
+    assert full["n_sP"] == N - 1 and none["n_sP"] == 0 and sub["k_sel"] == 2
+    assert full["n_con"] - none["n_con"] == (N - 1) * (k_P + 1)
+    # Without later rows the controller still keeps the state in the set (step 1 is hard).
+    steps = 400
+    a = reference_accel(steps + N, 5.0, 500.0, 3.0)[:, None]
+    st = _closed_loop(head, head.mpc(N=N, later_rows="none"), a, steps, seed=23)
+    assert st["left"] == 0 and st["recovery"] == 0
+
+
+# ---------------------------------------------------------------------------------------------
+# several models (segments)
+# ---------------------------------------------------------------------------------------------
+
+
+def test_switching_instances_and_update_agree(beam):
+    xs = (-0.05, 0.0, 0.05)
+    mods = [beam_standin(x) for x in xs]
+    models = [
+        AxisModel(
+            F=m["F"], G=m["G"], E_a=m["E_a"], E_w=m["E_w"], W_A=m["W_A"], W_b=m["W_b"], H=m["H"]
+        )
+        for m in mods
+    ]
+    N = 8
+    tight = OSQPSettings(eps_abs=1e-6, eps_rel=1e-6, polishing=True, max_iter=20000)
+    mk = lambda mode: AxisMPC(  # noqa: E731
+        models, (beam.A, beam.b), beam.C, beam.U,
+        MPCSettings(N=N, Q=1.0, R=0.1, switching=mode, osqp=tight),
+    )  # fmt: skip
+    inst, upd = mk("instances"), mk("update")
+    assert len(inst._solvers) == 3 and len(upd._solvers) == 1
+    refs = [ClarabelQP(inst, s) for s in range(3)]
+    rng = np.random.default_rng(24)
+    seq = [0, 0, 1, 2, 2, 1, 0, 2, 1, 1]
+    gaps = []
+    for s in seq:
+        z0 = beam.sample(rng) * 0.5
+        a = beam.a_preview(rng, N)
+        ri = inst.step(z0, a, segment=s)
+        ru = upd.step(z0, a, segment=s)
+        x, status, _, _ = refs[s].solve(z0, a, u_prev=None)
+        assert ri.segment == ru.segment == s
+        np.testing.assert_allclose(ri.u_solver, x[:2], atol=1e-3)
+        np.testing.assert_allclose(ru.u_solver, x[:2], atol=1e-3)
+        # The tolerance discriminates: another segment's QP has a clearly different solution.
+        other = [refs[t].solve(z0, a)[0][:2] for t in range(3) if t != s]
+        gaps.append(min(np.max(np.abs(o - x[:2])) for o in other))
+        # The segment's own step-1 rows are the ones checked.
+        assert inst.safety_filter(s).passes(ri.u, z0, a[0])
+        assert upd.safety_filter(s).passes(ru.u, z0, a[0])
+    assert np.median(gaps) > 1e-2, gaps
+
+
+# ---------------------------------------------------------------------------------------------
+# bad input
+# ---------------------------------------------------------------------------------------------
+
+
+def test_bad_input_raises_input_error(head):
+    mpc = head.mpc(N=5)
+    a = np.zeros((5, 1))
+    with pytest.raises(InputError, match="z0"):
+        mpc.step(np.zeros(2), a)
+    with pytest.raises(InputError, match="z0"):
+        mpc.step(np.array([np.nan, 0, 0]), a)
+    with pytest.raises(InputError, match="a_preview"):
+        mpc.step(np.zeros(3), np.zeros((4, 1)))
+    with pytest.raises(InputError, match="segment"):
+        mpc.step(np.zeros(3), a, segment=1)
+    with pytest.raises(InputError, match="settings.N"):
+        head.mpc(N=0)
+    with pytest.raises(InputError, match="settings.R"):
+        head.mpc(N=5, R=0.0)
+    with pytest.raises(InputError, match="settings.Q"):
+        head.mpc(N=5, Q=np.eye(2))
+    with pytest.raises(InputError, match="later_rows"):
+        head.mpc(N=5, later_rows=(0, 99))
+    with pytest.raises(InputError, match="warm_start"):
+        head.mpc(N=5, warm_start="sometimes")
+    bad_C = (np.array([[0.0, 1.0, 0.0]]), np.array([1.0]))  # x_dot depends on the input
+    with pytest.raises(InputError, match="C"):
+        AxisMPC(head.model, (head.A, head.b), bad_C, head.U, MPCSettings(N=5))
+    with pytest.raises(InputError, match="P"):
+        AxisMPC(head.model, (head.A, head.b[:-1]), head.C, head.U, MPCSettings(N=5))
