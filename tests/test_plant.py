@@ -449,6 +449,33 @@ def test_energy_balance_with_inputs_and_friction(name):
     assert abs(W - Dis - dE) < 2e-5 * W
 
 
+@pytest.mark.parametrize("name", ["yuan2019_laser", "etel_hgantry"])
+def test_power_identity_at_random_states(name):
+    """dE/dt along the flow equals q_dot^T Q (Q from generalised_forces) at arbitrary states,
+    including large angles: checks the Coriolis terms against the energy, away from the
+    linearisation point. M(q) must be symmetric positive definite."""
+    plant = GantryPlant(load_machine(name), 1e-3)
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        q = rng.normal(size=3) * [0.3, 0.5, 0.2]
+        qd = rng.normal(size=3) * [1.0, 1.0, 2.0]
+        u = rng.normal(size=3) * 5
+        M = plant.mass_matrix(q)
+        np.testing.assert_allclose(M, M.T, rtol=0, atol=0)
+        assert np.linalg.eigvalsh(M).min() > 0
+        qdd = plant.accelerations(q, qd, u)
+        eps = 1e-6
+        dE = (plant.energy(q + eps * qd, qd + eps * qdd)
+              - plant.energy(q - eps * qd, qd - eps * qdd)) / (2 * eps)
+        power = float(qd @ plant.generalised_forces(q, qd, u))
+        pot = plant._fns["potential"]
+        dP = (pot(*(q + eps * qd)) - pot(*(q - eps * qd))) / (2 * eps)
+        # the kinetic and potential powers cancel in large part (k_r is 7e6 N m/rad): scale by
+        # their magnitudes, so the bound stays relative to what is being differenced
+        scale = float(np.abs(qd) @ np.abs(M) @ np.abs(qdd)) + abs(dP) + abs(power)
+        assert abs(dE - power) < 1e-7 * scale + 1e-6, (dE, power, scale)
+
+
 def test_etel_steady_state_under_equal_drive_forces(etel):
     """Equal forces F on both actuators: at steady state the force balance gives
     2F = c_c1 + c_c2 + (c_g1 + c_g2) V and the torque balance (virtual work about theta) gives
