@@ -712,6 +712,12 @@ class Trajectory:
     model: ReferenceModel = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        # Read-only copies: the certificate assumes exactly these samples, so they must not be
+        # edited in place after the checks.
+        for name in ("t", "p", "v", "a", "s"):
+            arr = np.array(getattr(self, name), dtype=float)
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
         object.__setattr__(self, "model", ReferenceModel(self.Ts, self.kind))
 
     @property

@@ -210,6 +210,8 @@ def test_preview_and_reference_state():
     r, a = tr.preview(tr.K - 3, 10, 1)
     assert np.all(r[3:] == r[3]) and np.all(a[3:] == 0) and r[3, 1] == 0
     assert np.array_equal(tr.reference_state(tr.K + 50, 1), [0.2, 0.0])
+    with pytest.raises(ValueError):
+        tr.p[3, 0] = 1.0  # read-only: the checked samples cannot be edited in place
     pos, vel, acc = tr.axis(1)
     assert np.array_equal(pos, tr.p[:, 1]) and np.array_equal(acc, tr.a[:, 1])
     with pytest.raises(InputError):
