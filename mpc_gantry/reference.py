@@ -461,14 +461,15 @@ def _scurve_phases(L: float, V: float, A: float, Jk: float) -> list[tuple[float,
     T_acc, _, _ = accel_phase(V)
     v_top = V
     if V * T_acc > L:  # two ramps (each covers v T / 2) do not fit: lower the top speed
-        lo, hi = 0.0, V
-        for _ in range(200):
-            mid = 0.5 * (lo + hi)
-            if mid * accel_phase(mid)[0] > L:
-                hi = mid
-            else:
-                lo = mid
-        v_top = lo
+        # Solve v * T_acc(v) = L in closed form for the case that applies.
+        if math.isinf(Jk):
+            v_top = math.sqrt(L * A)
+        else:
+            v_top = (L * math.sqrt(Jk) / 2.0) ** (2.0 / 3.0)  # no constant-acceleration phase
+            if v_top * Jk >= A * A:  # A is reached: v^2 / A + v A / J = L
+                r = A / Jk
+                v_top = 0.5 * A * (-r + math.sqrt(r * r + 4.0 * L / A))
+        v_top = min(v_top, V) * (1.0 - 1e-12)  # never past L through rounding
     T_acc, a_r, t_j = accel_phase(v_top)
     t_c = T_acc - 2.0 * t_j
     t_cruise = max(0.0, (L - v_top * T_acc) / v_top)

@@ -497,3 +497,23 @@ def test_constant_speed_circle_lap_time():
     assert_valid(tr, lim)
     on = (tr.s > path.breaks[1]) & (tr.s < path.breaks[2])
     assert abs(on.sum() * TS - 2 * math.pi * rho / vp) <= 2 * TS
+
+
+@settings(max_examples=10, deadline=None)
+@given(
+    st.floats(0.02, 0.3), st.floats(0.3, 7.0), st.booleans(), st.floats(0.1, 2.0),
+    st.floats(2.0, 30.0), st.floats(0.005, 0.05), st.one_of(st.none(), st.floats(0.05, 1.0)),
+)
+def test_jerk_limited_line_arc_paths(rho, sweep, cw, V, A, tj, v_path):
+    """The conservative arc bounds (Euclidean norms of a and j) must hold per axis on samples."""
+    arc = Arc((0.0, 0.0), rho, 0.0, -sweep if cw else sweep)
+    t0 = arc.tangent(0.0)[0]
+    t1 = arc.tangent(arc.length)[0]
+    path = Path([Line(arc.start - 0.05 * t0, arc.start), arc, Line(arc.end, arc.end + 0.05 * t1)])
+    lim = FeedLimits.with_jerk_time((V, V), (A, A), tj, v_path=v_path)
+    tr = time_parameterise(path, lim, TS)
+    assert_valid(tr, lim)
+    # It stops at both curvature breaks (line -> arc -> line).
+    for i in path.curvature_breaks:
+        k = int(np.searchsorted(tr.s, path.breaks[i]))
+        assert np.hypot(tr.v[k - 1 : k + 1, 0], tr.v[k - 1 : k + 1, 1]).min() <= 2 * A * TS
