@@ -294,6 +294,44 @@ _SOLVE = """    c00 = m11 * m22 - m12 * m12
 """
 
 
+class _Hoister:
+    """Replace parameter-only subexpressions by constants computed once per factory call."""
+
+    def __init__(self, params: set[sp.Symbol]):
+        self.params = params
+        self.consts: dict[sp.Expr, sp.Symbol] = {}
+
+    def _const(self, e: sp.Expr) -> sp.Expr:
+        if e.is_Atom or not e.free_symbols:
+            return e
+        if e not in self.consts:
+            self.consts[e] = sp.Symbol(f"p{len(self.consts)}")
+        return self.consts[e]
+
+    def hoist(self, e: sp.Expr) -> sp.Expr:
+        if e.is_Atom:
+            return e
+        if e.free_symbols <= self.params:
+            return self._const(e)
+        if e.is_Add or e.is_Mul:
+            fixed = [a for a in e.args if a.free_symbols <= self.params]
+            rest = [self.hoist(a) for a in e.args if not a.free_symbols <= self.params]
+            if len(fixed) > 1:
+                fixed = [self._const(e.func(*fixed))]
+            else:
+                fixed = [self._const(a) for a in fixed]
+            return e.func(*fixed, *rest)
+        return e.func(*(self.hoist(a) for a in e.args))
+
+    def lines(self, indent: str) -> str:
+        from sympy.printing.pycode import pycode
+
+        return "".join(
+            f"{indent}{c} = {pycode(e, fully_qualified_modules=False)}\n"
+            for e, c in self.consts.items()
+        )
+
+
 def _body(exprs: list[sp.Expr], names: list[str], indent: str) -> str:
     """Python statements that compute ``names = exprs`` with common subexpressions shared."""
     from sympy.printing.pycode import pycode
@@ -316,48 +354,53 @@ def generate_module_source() -> str:
         m = eom.model
         args = ", ".join(PARAM_NAMES)
         state = "x_m, y_N, theta, xd_m, yd_N, thetad"
+        hoist = _Hoister(set(m.params.values()) | {v_s}).hoist
         M = eom.M
-        m_exprs = [M[0, 0], M[0, 1], M[0, 2], M[1, 1], M[1, 2], M[2, 2]]
+        m_exprs = [hoist(M[i, j]) for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))]
         m_names = ["m00", "m01", "m02", "m11", "m12", "m22"]
-        rhs = [e.replace(sgn, lambda a: sp.tanh(a / v_s)) for e in eom.rhs()]
-        x_bar, M0, C0, K0, B0 = linearisation(eom)
-        lin_exprs = [*M0, *C0, *K0, *B0]
+        rhs = [hoist(e.replace(sgn, lambda a: sp.tanh(a / v_s))) for e in eom.rhs()]
+        q_reg = [hoist(e.replace(sgn, lambda a: sp.tanh(a / v_s))) for e in eom.Q]
+        _x_bar, M0, C0, K0, B0 = linearisation(eom)
+        lin_exprs = [hoist(e) for e in (*M0, *C0, *K0, *B0)]
         lin_names = [f"{k}{i}{j}" for k in "MCKB" for i in range(3) for j in range(3)]
-        out.append(f"\n\ndef make_{drives}({args}, v_s):\n")
-        out.append(f'    """Closures of the {drives!r}-drive model (see plant_derivation)."""\n\n')
-        out.append(f"    def accelerations({state}, u_x, u_1, u_2):\n")
-        out.append("        " + '"""q_dd [m/s^2, m/s^2, rad/s^2] from the state and inputs."""\n')
-        body = _body(m_exprs + rhs, m_names + ["r0", "r1", "r2"], "        ")
-        out.append(body)
-        out.append(_SOLVE.replace("\n    ", "\n        ").replace("    c00", "        c00", 1))
-        out.append("\n    def mass_matrix(x_m, y_N, theta):\n")
-        out.append('        """Unique entries (m00, m01, m02, m11, m12, m22) of M(q)."""\n')
-        out.append(_body(m_exprs, m_names, "        "))
-        out.append("        return (m00, m01, m02, m11, m12, m22)\n")
-        out.append("\n    def potential(x_m, y_N, theta):\n")
-        out.append('        """Potential energy [J]."""\n')
-        out.append(_body([m.V], ["e"], "        "))
-        out.append("        return e\n")
-        out.append(f"\n    def generalised_forces({state}, u_x, u_1, u_2):\n")
-        out.append('        """Q (inputs, Coulomb and viscous friction) [N, N, N m]."""\n')
-        q_reg = [e.replace(sgn, lambda a: sp.tanh(a / v_s)) for e in eom.Q]
-        out.append(_body(q_reg, ["g0", "g1", "g2"], "        "))
-        out.append("        return (g0, g1, g2)\n")
-        out.append("\n    def linear(x_bar):\n")
-        out.append('        """(M, C, K, B) at q = (x_bar, 0, 0), at rest, no Coulomb."""\n')
-        out.append(_body(lin_exprs, lin_names, "        "))
+        pot = [hoist(m.V)]
+        hoister = hoist.__self__
+        fn: list[str] = []
+        fn.append(f"\n    def accelerations({state}, u_x, u_1, u_2):\n")
+        fn.append("        " + '"""q_dd [m/s^2, m/s^2, rad/s^2] from the state and inputs."""\n')
+        fn.append(_body(m_exprs + rhs, m_names + ["r0", "r1", "r2"], "        "))
+        fn.append(_SOLVE.replace("\n    ", "\n        ").replace("    c00", "        c00", 1))
+        fn.append("\n    def mass_matrix(x_m, y_N, theta):\n")
+        fn.append('        """Unique entries (m00, m01, m02, m11, m12, m22) of M(q)."""\n')
+        fn.append(_body(m_exprs, m_names, "        "))
+        fn.append("        return (m00, m01, m02, m11, m12, m22)\n")
+        fn.append("\n    def potential(x_m, y_N, theta):\n")
+        fn.append('        """Potential energy [J]."""\n')
+        fn.append(_body(pot, ["e"], "        "))
+        fn.append("        return e\n")
+        fn.append(f"\n    def generalised_forces({state}, u_x, u_1, u_2):\n")
+        fn.append('        """Q (inputs, Coulomb and viscous friction) [N, N, N m]."""\n')
+        fn.append(_body(q_reg, ["g0", "g1", "g2"], "        "))
+        fn.append("        return (g0, g1, g2)\n")
+        fn.append("\n    def linear(x_bar):\n")
+        fn.append('        """(M, C, K, B) at q = (x_bar, 0, 0), at rest, no Coulomb."""\n')
+        fn.append(_body(lin_exprs, lin_names, "        "))
         for k in "MCKB":
             rows = ", ".join(
                 "(" + ", ".join(f"{k}{i}{j}" for j in range(3)) + ")" for i in range(3)
             )
-            out.append(f"        {k} = ({rows})\n")
-        out.append("        return M, C, K, B\n")
+            fn.append(f"        {k} = ({rows})\n")
+        fn.append("        return M, C, K, B\n")
+        out.append(f"\n\ndef make_{drives}({args}, v_s):\n")
+        out.append(f'    """Closures of the {drives!r}-drive model (see plant_derivation)."""\n\n')
+        out.append("    # parameter-only subexpressions, computed once\n")
+        out.append(hoister.lines("    "))
+        out.extend(fn)
         out.append(
             "\n    return {'accelerations': accelerations, 'mass_matrix': mass_matrix,"
             " 'potential': potential,\n            'generalised_forces': generalised_forces,"
             " 'linear': linear}\n"
         )
-        del x_bar
     return "".join(out)
 
 

@@ -15,32 +15,63 @@ PARAM_NAMES = ('Me', 'M1', 'M2', 'Mn', 'I_N', 'J_h', 'L', 'd', 'b_x', 'b_y1', 'b
 def make_rigid(Me, M1, M2, Mn, I_N, J_h, L, d, b_x, b_y1, b_y2, c_theta, k_r, k_s, k_x, k_y, f_cx, f_c1, f_c2, v_s):
     """Closures of the 'rigid'-drive model (see plant_derivation)."""
 
+    # parameter-only subexpressions, computed once
+    p0 = Me*d
+    p1 = M1 + M2 + Me + Mn
+    p2 = L*M2
+    p3 = -L*M1
+    p4 = I_N + J_h + L**2*M1 + L**2*M2 + Me*d**2
+    p5 = -b_x
+    p6 = 1/v_s
+    p7 = -f_cx
+    p8 = -b_y1
+    p9 = -b_y2
+    p10 = -L
+    p11 = -f_c1
+    p12 = -f_c2
+    p13 = 2*Me
+    p14 = L*M1
+    p15 = -L*M2
+    p16 = -Me
+    p17 = L*b_y1
+    p18 = -L*b_y2
+    p19 = -c_theta
+    p20 = -2*k_r
+    p21 = L*f_c1
+    p22 = L*k_y
+    p23 = -L*f_c2
+    p24 = -L*k_y
+    p25 = -L**2*b_y1
+    p26 = -L**2*b_y2
+    p27 = -2*Me
+    p28 = 2*L**2*k_s
+    p29 = -L*M1 + L*M2
+    p30 = b_y1 + b_y2
+    p31 = L*(-b_y1 + b_y2)
+    p32 = L**2*b_y1 + L**2*b_y2 + c_theta
+    p33 = 2*k_r
+    p34 = L**2*k_s
+
     def accelerations(x_m, y_N, theta, xd_m, yd_N, thetad, u_x, u_1, u_2):
         """q_dd [m/s^2, m/s^2, rad/s^2] from the state and inputs."""
         t0 = sin(theta)
-        t1 = Me*t0
-        t2 = Me*d
-        t3 = cos(theta)
-        t4 = L*t3
-        t5 = Me*x_m
-        t6 = L**2
-        t7 = 1/v_s
-        t8 = b_y2*yd_N
-        t9 = t4*thetad
-        t10 = f_c2*tanh(t7*(t9 + yd_N))
-        t11 = tanh(t7*(t9 - yd_N))
-        t12 = 2*xd_m
-        t13 = L*t0*thetad
-        t14 = t3**2*t6*thetad
+        t1 = cos(theta)
+        t2 = Me*x_m
+        t3 = t1*thetad
+        t4 = tanh(p6*(p10*t3 + yd_N))
+        t5 = tanh(p6*(L*t3 + yd_N))
+        t6 = t0*thetad
+        t7 = t1*yd_N
+        t8 = t1**2*thetad
         m00 = Me
-        m01 = t1
-        m02 = t2
-        m11 = M1 + M2 + Me + Mn
-        m12 = -M1*t4 + M2*t4 + d*t1 + t3*t5
-        m22 = I_N + J_h + M1*t6 + M2*t6 + Me*d**2 + Me*x_m**2
-        r0 = -b_x*xd_m - f_cx*tanh(t7*xd_m) + k_x*u_x + t5*thetad**2
-        r1 = L*b_y1*t3*thetad - b_y1*yd_N - b_y2*t9 + f_c1*t11 + k_y*u_1 + k_y*u_2 - t10 - t8 - thetad*(M1*t13 - M2*t13 + Me*t12*t3 - t1*thetad*x_m + t2*t3*thetad)
-        r2 = L*b_y1*t3*yd_N + L*k_y*t3*u_2 - b_y1*t14 - b_y2*t14 - c_theta*thetad - f_c1*t11*t4 - 2*k_r*theta + 2*k_s*t0*t6*(t3 - 1) - k_y*t4*u_1 - t10*t4 - t12*t5*thetad - t4*t8
+        m01 = Me*t0
+        m02 = p0
+        m11 = p1
+        m12 = p0*t0 + p2*t1 + p3*t1 + t1*t2
+        m22 = Me*x_m**2 + p4
+        r0 = k_x*u_x + p5*xd_m + p7*tanh(p6*xd_m) + t2*thetad**2
+        r1 = k_y*u_1 + k_y*u_2 + p11*t4 + p12*t5 + p17*t3 + p18*t3 + p8*yd_N + p9*yd_N - thetad*(p0*t3 + p13*t1*xd_m + p14*t6 + p15*t6 + p16*t6*x_m)
+        r2 = p17*t7 + p18*t7 + p19*thetad + p20*theta + p21*t1*t4 + p22*t1*u_2 + p23*t1*t5 + p24*t1*u_1 + p25*t8 + p26*t8 + p27*thetad*x_m*xd_m + p28*t0*(t1 - 1)
         c00 = m11 * m22 - m12 * m12
         c01 = m02 * m12 - m01 * m22
         c02 = m01 * m12 - m02 * m11
@@ -56,64 +87,55 @@ def make_rigid(Me, M1, M2, Mn, I_N, J_h, L, d, b_x, b_y1, b_y2, c_theta, k_r, k_
 
     def mass_matrix(x_m, y_N, theta):
         """Unique entries (m00, m01, m02, m11, m12, m22) of M(q)."""
-        t0 = Me*sin(theta)
+        t0 = sin(theta)
         t1 = cos(theta)
-        t2 = L*t1
-        t3 = L**2
         m00 = Me
-        m01 = t0
-        m02 = Me*d
-        m11 = M1 + M2 + Me + Mn
-        m12 = -M1*t2 + M2*t2 + Me*t1*x_m + d*t0
-        m22 = I_N + J_h + M1*t3 + M2*t3 + Me*d**2 + Me*x_m**2
+        m01 = Me*t0
+        m02 = p0
+        m11 = p1
+        m12 = Me*t1*x_m + p0*t0 + p2*t1 + p3*t1
+        m22 = Me*x_m**2 + p4
         return (m00, m01, m02, m11, m12, m22)
 
     def potential(x_m, y_N, theta):
         """Potential energy [J]."""
-        e = L**2*k_s*(cos(theta) - 1)**2 + k_r*theta**2
+        e = k_r*theta**2 + p34*(cos(theta) - 1)**2
         return e
 
     def generalised_forces(x_m, y_N, theta, xd_m, yd_N, thetad, u_x, u_1, u_2):
         """Q (inputs, Coulomb and viscous friction) [N, N, N m]."""
-        t0 = 1/v_s
-        t1 = k_y*u_1
-        t2 = b_y2*yd_N
-        t3 = cos(theta)
-        t4 = L*t3
-        t5 = t4*thetad
-        t6 = f_c2*tanh(t0*(t5 + yd_N))
-        t7 = f_c1*tanh(t0*(t5 - yd_N))
-        t8 = L**2*t3**2*thetad
-        g0 = -b_x*xd_m - f_cx*tanh(t0*xd_m) + k_x*u_x
-        g1 = b_y1*t5 - b_y1*yd_N - b_y2*t5 + k_y*u_2 + t1 - t2 - t6 + t7
-        g2 = L*b_y1*t3*yd_N + L*k_y*t3*u_2 - b_y1*t8 - b_y2*t8 - c_theta*thetad - t1*t4 - t2*t4 - t4*t6 - t4*t7
+        t0 = cos(theta)
+        t1 = t0*thetad
+        t2 = tanh(p6*(p10*t1 + yd_N))
+        t3 = tanh(p6*(L*t1 + yd_N))
+        t4 = t0*yd_N
+        t5 = t0**2*thetad
+        g0 = k_x*u_x + p5*xd_m + p7*tanh(p6*xd_m)
+        g1 = k_y*u_1 + k_y*u_2 + p11*t2 + p12*t3 + p17*t1 + p18*t1 + p8*yd_N + p9*yd_N
+        g2 = p17*t4 + p18*t4 + p19*thetad + p21*t0*t2 + p22*t0*u_2 + p23*t0*t3 + p24*t0*u_1 + p25*t5 + p26*t5
         return (g0, g1, g2)
 
     def linear(x_bar):
         """(M, C, K, B) at q = (x_bar, 0, 0), at rest, no Coulomb."""
-        t0 = Me*d
-        t1 = -L*M1 + L*M2 + Me*x_bar
-        t2 = L**2
-        t3 = -L*(b_y1 - b_y2)
-        t4 = L*k_y
+        t0 = Me*x_bar + p29
         M00 = Me
         M01 = 0
-        M02 = t0
+        M02 = p0
         M10 = 0
-        M11 = M1 + M2 + Me + Mn
-        M12 = t1
-        M20 = t0
-        M21 = t1
-        M22 = I_N + J_h + M1*t2 + M2*t2 + Me*d**2 + Me*x_bar**2
+        M11 = p1
+        M12 = t0
+        M20 = p0
+        M21 = t0
+        M22 = Me*x_bar**2 + p4
         C00 = b_x
         C01 = 0
         C02 = 0
         C10 = 0
-        C11 = b_y1 + b_y2
-        C12 = t3
+        C11 = p30
+        C12 = p31
         C20 = 0
-        C21 = t3
-        C22 = b_y1*t2 + b_y2*t2 + c_theta
+        C21 = p31
+        C22 = p32
         K00 = 0
         K01 = 0
         K02 = 0
@@ -122,7 +144,7 @@ def make_rigid(Me, M1, M2, Mn, I_N, J_h, L, d, b_x, b_y1, b_y2, c_theta, k_r, k_
         K12 = 0
         K20 = 0
         K21 = 0
-        K22 = 2*k_r
+        K22 = p33
         B00 = k_x
         B01 = 0
         B02 = 0
@@ -130,8 +152,8 @@ def make_rigid(Me, M1, M2, Mn, I_N, J_h, L, d, b_x, b_y1, b_y2, c_theta, k_r, k_
         B11 = k_y
         B12 = k_y
         B20 = 0
-        B21 = -t4
-        B22 = t4
+        B21 = p24
+        B22 = p22
         M = ((M00, M01, M02), (M10, M11, M12), (M20, M21, M22))
         C = ((C00, C01, C02), (C10, C11, C12), (C20, C21, C22))
         K = ((K00, K01, K02), (K10, K11, K12), (K20, K21, K22))
@@ -145,36 +167,70 @@ def make_rigid(Me, M1, M2, Mn, I_N, J_h, L, d, b_x, b_y1, b_y2, c_theta, k_r, k_
 def make_guided(Me, M1, M2, Mn, I_N, J_h, L, d, b_x, b_y1, b_y2, c_theta, k_r, k_s, k_x, k_y, f_cx, f_c1, f_c2, v_s):
     """Closures of the 'guided'-drive model (see plant_derivation)."""
 
+    # parameter-only subexpressions, computed once
+    p0 = Me*d
+    p1 = M1 + M2 + Me + Mn
+    p2 = L*M2
+    p3 = -L*M1
+    p4 = L**2*M1
+    p5 = L**2*M2
+    p6 = I_N + J_h + Me*d**2
+    p7 = -b_x
+    p8 = 1/v_s
+    p9 = -f_cx
+    p10 = -b_y1
+    p11 = -b_y2
+    p12 = -L
+    p13 = -f_c1
+    p14 = -f_c2
+    p15 = 2*Me
+    p16 = L*M1
+    p17 = -L*M2
+    p18 = -Me
+    p19 = L*b_y1
+    p20 = -L*b_y2
+    p21 = -c_theta
+    p22 = -1/2*L**2*M1
+    p23 = -1/2*L**2*M2
+    p24 = -2*k_r
+    p25 = L*f_c1
+    p26 = L*k_y
+    p27 = -L*f_c2
+    p28 = -L*k_y
+    p29 = -L**2*b_y1
+    p30 = -L**2*b_y2
+    p31 = 2*L**2*k_s
+    p32 = -L*M1 + L*M2
+    p33 = I_N + J_h + L**2*M1 + L**2*M2 + Me*d**2
+    p34 = b_y1 + b_y2
+    p35 = L*(-b_y1 + b_y2)
+    p36 = L**2*b_y1 + L**2*b_y2 + c_theta
+    p37 = 2*k_r
+    p38 = L**2*k_s
+
     def accelerations(x_m, y_N, theta, xd_m, yd_N, thetad, u_x, u_1, u_2):
         """q_dd [m/s^2, m/s^2, rad/s^2] from the state and inputs."""
         t0 = sin(theta)
-        t1 = Me*t0
-        t2 = Me*d
-        t3 = cos(theta)
-        t4 = L*t3
-        t5 = Me*x_m
-        t6 = L**2
-        t7 = t3**2*t6
-        t8 = 1/v_s
-        t9 = b_y2*yd_N
-        t10 = t4*thetad
-        t11 = f_c2*tanh(t8*(t10 + yd_N))
-        t12 = tanh(t8*(t10 - yd_N))
-        t13 = M1*thetad
-        t14 = L*t0
-        t15 = M2*thetad
-        t16 = 2*theta
-        t17 = t7*thetad
-        t18 = t6*sin(t16)
+        t1 = cos(theta)
+        t2 = Me*x_m
+        t3 = t1**2
+        t4 = t1*thetad
+        t5 = tanh(p8*(p12*t4 + yd_N))
+        t6 = tanh(p8*(L*t4 + yd_N))
+        t7 = p15*xd_m
+        t8 = t0*thetad
+        t9 = t1*yd_N
+        t10 = t3*thetad
+        t11 = thetad*sin(2*theta)
         m00 = Me
-        m01 = t1
-        m02 = t2
-        m11 = M1 + M2 + Me + Mn
-        m12 = -M1*t4 + M2*t4 + d*t1 + t3*t5
-        m22 = I_N + J_h + M1*t7 + M2*t7 + Me*d**2 + Me*x_m**2
-        r0 = -b_x*xd_m - f_cx*tanh(t8*xd_m) + k_x*u_x + t5*thetad**2
-        r1 = L*b_y1*t3*thetad - b_y1*yd_N - b_y2*t10 + f_c1*t12 + k_y*u_1 + k_y*u_2 - t11 - t9 - thetad*(2*Me*t3*xd_m - t1*thetad*x_m + t13*t14 - t14*t15 + t2*t3*thetad)
-        r2 = L*b_y1*t3*yd_N + L*k_y*t3*u_2 - b_y1*t17 - b_y2*t17 - c_theta*thetad - f_c1*t12*t4 - k_r*t16 + 2*k_s*t0*t6*(t3 - 1) - k_y*t4*u_1 - t11*t4 - t4*t9 + (1/2)*thetad*(t13*t18 + t15*t18 - 4*t5*xd_m)
+        m01 = Me*t0
+        m02 = p0
+        m11 = p1
+        m12 = p0*t0 + p2*t1 + p3*t1 + t1*t2
+        m22 = Me*x_m**2 + p4*t3 + p5*t3 + p6
+        r0 = k_x*u_x + p7*xd_m + p9*tanh(p8*xd_m) + t2*thetad**2
+        r1 = k_y*u_1 + k_y*u_2 + p10*yd_N + p11*yd_N + p13*t5 + p14*t6 + p19*t4 + p20*t4 - thetad*(p0*t4 + p16*t8 + p17*t8 + p18*t8*x_m + t1*t7)
+        r2 = p19*t9 + p20*t9 + p21*thetad + p24*theta + p25*t1*t5 + p26*t1*u_2 + p27*t1*t6 + p28*t1*u_1 + p29*t10 + p30*t10 + p31*t0*(t1 - 1) - thetad*(p22*t11 + p23*t11 + t7*x_m)
         c00 = m11 * m22 - m12 * m12
         c01 = m02 * m12 - m01 * m22
         c02 = m01 * m12 - m02 * m11
@@ -190,64 +246,56 @@ def make_guided(Me, M1, M2, Mn, I_N, J_h, L, d, b_x, b_y1, b_y2, c_theta, k_r, k
 
     def mass_matrix(x_m, y_N, theta):
         """Unique entries (m00, m01, m02, m11, m12, m22) of M(q)."""
-        t0 = Me*sin(theta)
+        t0 = sin(theta)
         t1 = cos(theta)
-        t2 = L*t1
-        t3 = L**2*t1**2
+        t2 = t1**2
         m00 = Me
-        m01 = t0
-        m02 = Me*d
-        m11 = M1 + M2 + Me + Mn
-        m12 = -M1*t2 + M2*t2 + Me*t1*x_m + d*t0
-        m22 = I_N + J_h + M1*t3 + M2*t3 + Me*d**2 + Me*x_m**2
+        m01 = Me*t0
+        m02 = p0
+        m11 = p1
+        m12 = Me*t1*x_m + p0*t0 + p2*t1 + p3*t1
+        m22 = Me*x_m**2 + p4*t2 + p5*t2 + p6
         return (m00, m01, m02, m11, m12, m22)
 
     def potential(x_m, y_N, theta):
         """Potential energy [J]."""
-        e = L**2*k_s*(cos(theta) - 1)**2 + k_r*theta**2
+        e = k_r*theta**2 + p38*(cos(theta) - 1)**2
         return e
 
     def generalised_forces(x_m, y_N, theta, xd_m, yd_N, thetad, u_x, u_1, u_2):
         """Q (inputs, Coulomb and viscous friction) [N, N, N m]."""
-        t0 = 1/v_s
-        t1 = k_y*u_1
-        t2 = b_y2*yd_N
-        t3 = cos(theta)
-        t4 = L*t3
-        t5 = t4*thetad
-        t6 = f_c2*tanh(t0*(t5 + yd_N))
-        t7 = f_c1*tanh(t0*(t5 - yd_N))
-        t8 = L**2*t3**2*thetad
-        g0 = -b_x*xd_m - f_cx*tanh(t0*xd_m) + k_x*u_x
-        g1 = b_y1*t5 - b_y1*yd_N - b_y2*t5 + k_y*u_2 + t1 - t2 - t6 + t7
-        g2 = L*b_y1*t3*yd_N + L*k_y*t3*u_2 - b_y1*t8 - b_y2*t8 - c_theta*thetad - t1*t4 - t2*t4 - t4*t6 - t4*t7
+        t0 = cos(theta)
+        t1 = t0*thetad
+        t2 = tanh(p8*(p12*t1 + yd_N))
+        t3 = tanh(p8*(L*t1 + yd_N))
+        t4 = t0*yd_N
+        t5 = t0**2*thetad
+        g0 = k_x*u_x + p7*xd_m + p9*tanh(p8*xd_m)
+        g1 = k_y*u_1 + k_y*u_2 + p10*yd_N + p11*yd_N + p13*t2 + p14*t3 + p19*t1 + p20*t1
+        g2 = p19*t4 + p20*t4 + p21*thetad + p25*t0*t2 + p26*t0*u_2 + p27*t0*t3 + p28*t0*u_1 + p29*t5 + p30*t5
         return (g0, g1, g2)
 
     def linear(x_bar):
         """(M, C, K, B) at q = (x_bar, 0, 0), at rest, no Coulomb."""
-        t0 = Me*d
-        t1 = -L*M1 + L*M2 + Me*x_bar
-        t2 = L**2
-        t3 = -L*(b_y1 - b_y2)
-        t4 = L*k_y
+        t0 = Me*x_bar + p32
         M00 = Me
         M01 = 0
-        M02 = t0
+        M02 = p0
         M10 = 0
-        M11 = M1 + M2 + Me + Mn
-        M12 = t1
-        M20 = t0
-        M21 = t1
-        M22 = I_N + J_h + M1*t2 + M2*t2 + Me*d**2 + Me*x_bar**2
+        M11 = p1
+        M12 = t0
+        M20 = p0
+        M21 = t0
+        M22 = Me*x_bar**2 + p33
         C00 = b_x
         C01 = 0
         C02 = 0
         C10 = 0
-        C11 = b_y1 + b_y2
-        C12 = t3
+        C11 = p34
+        C12 = p35
         C20 = 0
-        C21 = t3
-        C22 = b_y1*t2 + b_y2*t2 + c_theta
+        C21 = p35
+        C22 = p36
         K00 = 0
         K01 = 0
         K02 = 0
@@ -256,7 +304,7 @@ def make_guided(Me, M1, M2, Mn, I_N, J_h, L, d, b_x, b_y1, b_y2, c_theta, k_r, k
         K12 = 0
         K20 = 0
         K21 = 0
-        K22 = 2*k_r
+        K22 = p37
         B00 = k_x
         B01 = 0
         B02 = 0
@@ -264,8 +312,8 @@ def make_guided(Me, M1, M2, Mn, I_N, J_h, L, d, b_x, b_y1, b_y2, c_theta, k_r, k
         B11 = k_y
         B12 = k_y
         B20 = 0
-        B21 = -t4
-        B22 = t4
+        B21 = p28
+        B22 = p26
         M = ((M00, M01, M02), (M10, M11, M12), (M20, M21, M22))
         C = ((C00, C01, C02), (C10, C11, C12), (C20, C21, C22))
         K = ((K00, K01, K02), (K10, K11, K12), (K20, K21, K22))
