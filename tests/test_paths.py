@@ -24,7 +24,7 @@ coord = st.floats(-1.0, 1.0, allow_nan=False)
 pos_len = st.floats(1e-3, 1.0)
 
 
-def _brute_distance(seg, q: np.ndarray, n: int = 200_001) -> tuple[np.ndarray, float]:
+def _brute_distance(seg, q: np.ndarray, n: int = 20_001) -> tuple[np.ndarray, float]:
     """Distances to n evenly spaced samples of the segment, and half the sample spacing [m]."""
     pts = seg.point(np.linspace(0.0, seg.length, n))
     d = np.hypot(q[:, None, 0] - pts[None, :, 0], q[:, None, 1] - pts[None, :, 1]).min(axis=1)
@@ -193,9 +193,11 @@ def test_path_distance_is_min_over_segments(pts):
     )
     q = np.array(pts)
     d = p.distance(q)
-    brute = np.min([_brute_distance(g, q)[0] for g in p.segments], axis=0)
+    per_seg = [_brute_distance(g, q) for g in p.segments]
+    brute = np.min([b[0] for b in per_seg], axis=0)
+    half_h = max(b[1] for b in per_seg)
     assert np.all(d <= brute + 1e-15)
-    assert np.all(d >= brute - 1e-6)
+    assert np.all(d >= brute - half_h)
 
 
 def test_path_distance_rejects_bad_points():

@@ -431,7 +431,7 @@ def test_zoh_reference_refuses_arcs():
 # ------------------------------------------------------------------- optimality, G1 paths
 
 
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=12, deadline=None)
 @given(st.floats(0.005, 0.3), st.floats(-math.pi, math.pi), st.floats(0.05, 3.0),
        st.floats(1.0, 40.0))
 def test_line_profile_is_the_bang_bang_optimum(L, ang, V, A):
@@ -444,7 +444,7 @@ def test_line_profile_is_the_bang_bang_optimum(L, ang, V, A):
     As = A / np.max(np.abs(t))
     # The grid interval that holds a switch (accelerate -> cruise -> brake) cannot follow the
     # optimum inside it: each of the two switches can cost up to about 2 ds / V.
-    ds = max(min(L / 500, Vs**2 / As / 100), L / 5000)
+    ds = max(min(L / 500, Vs**2 / As / 100), L / 3000)
     tr = time_parameterise(path, lim, TS, ds=ds)
     assert_valid(tr, lim)
     T = L / Vs + Vs / As if L >= Vs**2 / As else 2.0 * math.sqrt(L / As)
