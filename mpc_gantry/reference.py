@@ -635,8 +635,8 @@ def _zoh_samples(
         raise InputError(
             "kind",
             "zoh",
-            "'euler' for paths with arcs (the exact-ZOH reference is built only on lines: exact "
-            "samples of a curve do not follow a ZOH double integrator started from rest)",
+            "'euler' for paths with arcs (the exact-ZOH reference is designed in discrete time "
+            "only on lines; sampling a continuous profile on a curve makes its input chatter)",
         )
     cuts = [0, *path.curvature_breaks, len(path.segments)]
     alpha = [np.zeros(pad[0])]
