@@ -100,8 +100,8 @@ class PlantOptions:
         if isinstance(d, bool) or not isinstance(d, int) or not (0 <= d <= 1000):
             raise InputError("options.input_delay_steps", d, "an integer in [0, 1000]")
         seed = self.seed
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
-            raise InputError("options.seed", self.seed, "None or an integer")
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
+            raise InputError("options.seed", self.seed, "None or an integer >= 0")
         v = self.coulomb_v_scale_mps
         if not _finite(v) or not (0 < v <= 1.0):
             raise InputError("options.coulomb_v_scale_mps", v, "a number in (0, 1] m/s")
@@ -132,6 +132,48 @@ class Measurement:
     def as_array(self) -> np.ndarray:
         """Readings ``(x_m, y_1, y_2)`` [m]."""
         return np.array([self.x_m, self.y_1, self.y_2])
+
+
+@dataclass(frozen=True)
+class FrequencyResponse:
+    """Drive current (force) to drive velocity response of the linearised plant (Y Figs. 2-3).
+
+    Attributes
+    ----------
+    x_bar_m : float
+        Head operating point [m].
+    drive : int
+        1 or 2: input i_drive, output the velocity of the same drive.
+    freqs_hz : numpy.ndarray
+        Frequencies [Hz].
+    response : numpy.ndarray
+        Complex response [m/s per A] (or [m/s per N]).
+    anti_resonance_hz : float
+        |zero| of the lightly damped complex zero pair [Hz].
+    resonance_hz : float
+        |pole| of the lightly damped complex pole pair (the beam's rotation mode) [Hz].
+    """
+
+    x_bar_m: float
+    drive: int
+    freqs_hz: np.ndarray
+    response: np.ndarray
+    anti_resonance_hz: float
+    resonance_hz: float
+
+    def plot(self, ax=None):
+        """Bode magnitude plot in dB (imports matplotlib lazily); returns the axes."""
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _fig, ax = plt.subplots()
+        ax.semilogx(self.freqs_hz, 20 * np.log10(np.abs(self.response)),
+                    label=f"i{self.drive} -> y{self.drive}_dot, x_bar_m = {self.x_bar_m:g} m")
+        ax.axvline(self.anti_resonance_hz, ls=":", c="k")
+        ax.set_xlabel("frequency [Hz]")
+        ax.set_ylabel("magnitude [dB]")
+        ax.legend()
+        return ax
 
 
 def _finite(v: object) -> bool:
@@ -454,6 +496,60 @@ class GantryPlant:
         if not _finite(x_bar_m):
             raise InputError("x_bar_m", x_bar_m, "a finite number in m")
         return tuple(np.array(a) for a in self._fns["linear"](float(x_bar_m)))  # type: ignore
+
+    def frequency_response(self, x_bar_m: float, freqs_hz: Sequence[float] | None = None,
+                           drive: int = 1) -> FrequencyResponse:
+        """Response from drive current to the same drive's velocity, linearised at x_bar_m.
+
+        The full 3-DOF linearisation (head free, its input zero); compare Y(15), which drops
+        the M_e x_bar_m coupling (see ``docs/models.md``).
+
+        Parameters
+        ----------
+        x_bar_m : float
+            Head operating point [m].
+        freqs_hz : sequence of float, optional
+            Frequencies [Hz]; 1-200 Hz (400 points, log-spaced) by default.
+        drive : {1, 2}
+            Which drive is excited and measured.
+
+        Returns
+        -------
+        FrequencyResponse
+        """
+        if drive not in (1, 2):
+            raise InputError("drive", drive, "1 or 2")
+        f = np.logspace(0, np.log10(200.0), 400) if freqs_hz is None else np.asarray(
+            freqs_hz, dtype=float)
+        if f.ndim != 1 or f.size == 0 or not np.all(np.isfinite(f)) or np.any(f <= 0):
+            raise InputError("freqs_hz", freqs_hz, "a non-empty 1-D array of positive Hz")
+        M, C, K, B = self.linearise(x_bar_m)
+        sign = -1.0 if drive == 1 else 1.0
+        out = np.array([0.0, 1.0, sign * self._L])  # y_i_dot = y_N_dot -/+ L theta_dot
+        b = B[:, drive]
+        resp = np.empty(f.size, dtype=complex)
+        for k, fk in enumerate(f):
+            s = 2j * np.pi * fk
+            resp[k] = s * (out @ np.linalg.solve(M * s**2 + C * s + K, b))
+        Minv = np.linalg.inv(M)
+        A = np.block([[np.zeros((3, 3)), np.eye(3)], [-Minv @ K, -Minv @ C]])
+        poles = np.linalg.eigvals(A)
+        # zeros of the SISO system: finite generalised eigenvalues of the Rosenbrock pencil
+        import scipy.linalg as sla
+
+        Bs = np.concatenate([np.zeros(3), Minv @ b])[:, None]
+        Cs = np.concatenate([np.zeros(3), out])[None, :]
+        R = np.block([[A, Bs], [Cs, np.zeros((1, 1))]])
+        E = np.zeros((7, 7))
+        E[:6, :6] = np.eye(6)
+        zeros = sla.eigvals(R, E)
+        zeros = zeros[np.isfinite(zeros)]
+
+        def pair(v: np.ndarray) -> float:
+            v = v[np.abs(v.imag) > 1e-6 * max(1.0, float(np.abs(v).max()))]
+            return float(np.abs(v).max() / (2 * np.pi)) if v.size else float("nan")
+
+        return FrequencyResponse(float(x_bar_m), drive, f, resp, pair(zeros), pair(poles))
 
     def _max_rate(self) -> float:
         """Largest |eigenvalue| [1/s] of the linearised dynamics over the head travel.

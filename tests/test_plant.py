@@ -332,6 +332,30 @@ def test_full_linearised_zero_is_the_pinned_drive_frequency(laser):
     assert abs(_lightly_damped_zero_hz(M, C, K, B, out, 1) - 47.0) < 0.5
 
 
+def test_frequency_response_of_the_linearised_plant(laser):
+    plant = GantryPlant(laser, 1e-3)
+    cp = laser.control_params()
+    for x_bar, drive in ((0.0, 1), (-0.66, 1), (-0.66, 2)):
+        fr = plant.frequency_response(x_bar, drive=drive)
+        out = [0, 0, 0, 0, 1.0, (-1 if drive == 1 else 1) * cp.L]
+        f_tf = _lightly_damped_zero_hz(*plant.linearise(x_bar), out, drive)
+        assert fr.anti_resonance_hz == pytest.approx(f_tf, rel=1e-6)
+        # the magnitude dips at the anti-resonance (400-point log grid: 1.3 % spacing)
+        f_min = fr.freqs_hz[np.argmin(np.abs(fr.response))]
+        assert f_min == pytest.approx(fr.anti_resonance_hz, rel=0.015)
+        # low-frequency gain: steady velocity per current of the rigid body, k_y / (2 b_y)
+        dc = plant.frequency_response(x_bar, [1e-5], drive).response[0]
+        assert abs(dc) == pytest.approx(cp.ky / (cp.by1 + cp.by2), rel=1e-6)
+    assert plant.frequency_response(0.0).resonance_hz == pytest.approx(80.45, abs=0.01)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    ax = plant.frequency_response(0.0).plot()
+    assert len(ax.lines) == 2
+    with pytest.raises(InputError):
+        plant.frequency_response(0.0, drive=3)
+
+
 def test_etel_rotation_frequency_matches_G28(etel):
     plant = GantryPlant(etel, 1e-3)
     g = etel.params
