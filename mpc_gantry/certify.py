@@ -49,7 +49,9 @@ def build_path(scenario: Scenario):
     try:
         return builders[spec.kind](**params)
     except TypeError as exc:
-        raise InputError(f"path ({spec.kind})", params, f"the builder's parameters ({exc})") from None
+        raise InputError(
+            f"path ({spec.kind})", params, f"the builder's parameters ({exc})"
+        ) from None
 
 
 def build_limits(scenario: Scenario):

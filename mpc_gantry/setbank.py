@@ -435,8 +435,8 @@ def compute_axis(problem: AxisProblem, algorithm: str, grow_iterations: int) -> 
     ver = verify(problem, A, b)
     if not ver["passed"]:
         raise NotCertifiableError(
-            f"{problem.axis}-axis set failed independent verification "
-            f"(worst margin {ver['worst_margin']:.3g})"
+            f"{problem.axis}-axis set failed independent verification: {ver['message']} "
+            f"(worst margin {ver['worst_margin']})"
         )
     names = problem.models[0].state_names
     extents = {
