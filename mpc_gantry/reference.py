@@ -325,16 +325,19 @@ def _topp(path: Path, lim: FeedLimits, ds: float) -> _Profile:
     end), and a forward pass from rest takes the largest admissible u that keeps the next node
     controllable.
     """
+    # On arcs the constraints between two nodes differ from those at the nodes by O((ds/rho)^2);
+    # at most 1/50 rad per interval keeps that below 5e-5 relative.
+    n_int = [
+        max(1, math.ceil(g.length / (min(ds, 0.02 * g.radius) if isinstance(g, Arc) else ds)))
+        for g in path.segments
+    ]
     s_nodes = [np.array([0.0])]
     for k, seg in enumerate(path.segments):
-        n = max(1, math.ceil(seg.length / ds))
-        s_nodes.append(path.breaks[k] + np.linspace(0.0, seg.length, n + 1)[1:])
+        s_nodes.append(path.breaks[k] + np.linspace(0.0, seg.length, n_int[k] + 1)[1:])
         s_nodes[-1][-1] = path.breaks[k + 1]
     s = np.concatenate(s_nodes)
     J = s.size - 1
-    seg_of = np.concatenate(
-        [np.full(max(1, math.ceil(g.length / ds)), k) for k, g in enumerate(path.segments)]
-    )
+    seg_of = np.concatenate([np.full(n, k) for k, n in enumerate(n_int)])
     dsj = np.diff(s)
     two_ds = 2.0 * dsj
     t_a = np.empty((J, 2))
