@@ -244,7 +244,7 @@ def garcia_limits(t_jerk: float | None = 0.0265, jerk_on_head: bool = False) -> 
     )
 
 
-def garcia_ballbar_limits(radius: float = 0.1, a: float = 16.0, laps: int = 3) -> FeedLimits:
+def garcia_ballbar_limits(radius: float = 0.1, a: float = 16.0) -> FeedLimits:
     """G section 4.2: peak 16 m/s^2 per axis; accelerate over one lap, one lap at constant speed,
     decelerate over one lap.
 
@@ -258,10 +258,9 @@ def garcia_ballbar_limits(radius: float = 0.1, a: float = 16.0, laps: int = 3) -
         Ballbar radius [m].
     a : float
         Per-axis acceleration limit [m/s^2].
-    laps : int
-        Unused except for validation (the profile accelerates over the first lap).
     """
     rho = _pos_scalar(radius, "radius", "m")
+    a = _pos_scalar(a, "a", "m/s^2")
     v_c = math.sqrt(a * rho)
     return FeedLimits(
         v_max=(2.0, 2.0),
