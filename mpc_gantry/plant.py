@@ -42,7 +42,7 @@ RK4_STABILITY_LIMIT = 2.5
 #: Automatic substep rule: the smallest count >= 2 with h * |lambda|_max <= this. Chosen with
 #: ``benchmarks/bench_plant.py``: it keeps the 0.5 s chirp/circle error below the 0.1 um encoder
 #: step for the laser cutter and below 1 um for the ETEL gantry (whose error comes from the
-#: Coulomb reversals), at about 35 us per 1 ms sample.
+#: Coulomb reversals), at about 30 us per 1 ms sample.
 AUTO_SUBSTEP_RATE = 0.15
 
 
