@@ -142,6 +142,10 @@ class Line:
         foot = self.p0[None, :] + lam[:, None] * self._dir[None, :]
         return np.hypot(points[:, 0] - foot[:, 0], points[:, 1] - foot[:, 1])
 
+    def closest(self, points: FloatArray) -> FloatArray:
+        """Local arc length [m] of the nearest point of the segment to each of ``points``."""
+        return np.clip((points - self.p0[None, :]) @ self._dir, 0.0, self._len)
+
     def bounding_box(self) -> tuple[FloatArray, FloatArray]:
         """Axis-aligned box (lower corner, upper corner) [m]."""
         return np.minimum(self.p0, self.p1), np.maximum(self.p0, self.p1)
@@ -246,6 +250,19 @@ class Arc:
             np.hypot(points[:, 0] - p_b[0], points[:, 1] - p_b[1]),
         )
         return np.where(self._in_sweep(phi), radial, to_ends)
+
+    def closest(self, points: FloatArray) -> FloatArray:
+        """Local arc length [m] of the nearest point of the arc to each of ``points`` (the first
+        lap's foot on a multi-lap arc; the start point for the centre)."""
+        d = points - self.center[None, :]
+        phi = np.arctan2(d[:, 1], d[:, 0])
+        s_in = np.mod(self.direction * (phi - self.theta0), 2.0 * math.pi) * self.radius
+        p_a, p_b = self.start, self.end
+        da = np.hypot(points[:, 0] - p_a[0], points[:, 1] - p_a[1])
+        db = np.hypot(points[:, 0] - p_b[0], points[:, 1] - p_b[1])
+        s_end = np.where(db < da, self.length, 0.0)
+        at_centre = (d[:, 0] == 0.0) & (d[:, 1] == 0.0)
+        return np.where(self._in_sweep(phi) & ~at_centre, np.minimum(s_in, self.length), s_end)
 
     def bounding_box(self) -> tuple[FloatArray, FloatArray]:
         """Exact axis-aligned box (lower corner, upper corner) [m]: end points plus the
@@ -417,6 +434,36 @@ class Path:
         for seg in self.segments:
             np.minimum(best, seg.distance(q2), out=best)
         return best
+
+    def closest(self, points: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Nearest point of the path to each point.
+
+        Parameters
+        ----------
+        points : array_like, shape (n, 2) or (2,)
+            Positions (x, y) [m].
+
+        Returns
+        -------
+        s : ndarray, shape (n,)
+            Arc length of the nearest path point [m] (the first one on ties).
+        foot : ndarray, shape (n, 2)
+            The nearest path point [m].
+        dist : ndarray, shape (n,)
+            Its distance [m], equal to :meth:`distance`.
+        """
+        q = np.atleast_2d(np.asarray(points, dtype=float))
+        dist = self.distance(q)  # validates
+        s_best = np.zeros(q.shape[0])
+        d_best = np.full(q.shape[0], np.inf)
+        for k, seg in enumerate(self.segments):
+            sl = seg.closest(q)
+            foot = seg.point(sl)
+            dk = np.hypot(q[:, 0] - foot[:, 0], q[:, 1] - foot[:, 1])
+            better = dk < d_best
+            d_best = np.where(better, dk, d_best)
+            s_best = np.where(better, self.breaks[k] + sl, s_best)
+        return s_best, self.point(s_best), dist
 
     def bounding_box(self) -> tuple[FloatArray, FloatArray]:
         """Exact axis-aligned bounding box (lower corner, upper corner) [m]."""

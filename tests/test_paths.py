@@ -246,3 +246,26 @@ def test_builders():
     with pytest.raises(InputError) as exc:
         yuan_circle(lead_in=0.0)
     assert exc.value.field == "lead_in"
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.tuples(st.floats(-0.5, 0.5), st.floats(-0.5, 0.5)), min_size=1, max_size=10))
+def test_closest_point_realises_the_distance(pts):
+    p = Path(
+        [Line((0.0, 0.0), (0.1, 0.0)), Arc((0.1, 0.1), 0.1, -math.pi / 2, math.pi),
+         Line((0.1, 0.2), (-0.2, 0.2)), Arc((-0.2, 0.1), 0.1, math.pi / 2, -7.0)]
+    )
+    q = np.array(pts)
+    s, foot, dist = p.closest(q)
+    assert np.allclose(dist, p.distance(q), rtol=0, atol=0)
+    assert np.all((s >= 0) & (s <= p.length))
+    assert np.allclose(foot, p.point(s), atol=1e-15)
+    assert np.allclose(np.hypot(*(q - foot).T), dist, rtol=0, atol=1e-14)
+
+
+def test_closest_point_at_arc_centre_and_on_path():
+    p = yuan_circle()
+    s, foot, dist = p.closest(np.array([[0.0, 0.0], [0.05, -0.02], [-0.05, 0.0]]))
+    assert dist[0] == pytest.approx(0.05) and np.hypot(*foot[0]) == pytest.approx(0.05)
+    assert s[1] == pytest.approx(0.03) and dist[1] == pytest.approx(0.0, abs=1e-17)
+    assert s[2] == pytest.approx(0.05 + math.pi * 0.05) and dist[2] < 1e-16
