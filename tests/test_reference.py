@@ -46,7 +46,10 @@ def assert_valid(tr, lim: FeedLimits) -> None:
     assert np.all(np.abs(v) <= np.array(lim.v_max))
     assert np.all(np.abs(a) <= np.array(lim.a_max))
     if lim.j_max is not None:
-        jerk = np.diff(p, n=3, axis=0) / T**3  # third differences of the positions
+        # Recomputed from the positions: third differences / T^3 amplify rounding (~1e-16 m / 1e-9
+        # s^3), so this independent recomputation gets a 1e-9 relative allowance; tr.check() below
+        # compares (a(k+1) - a(k)) / T with no allowance at all.
+        jerk = np.diff(p, n=3, axis=0) / T**3
         assert np.all(np.abs(jerk) <= np.array(lim.j_max) * (1 + 1e-9))
     # At rest at both ends; every sample on the path.
     assert np.all(v[0] == 0) and np.all(v[-1] == 0) and np.all(a[-1] == 0)
@@ -98,7 +101,7 @@ def test_garcia_point_to_point_jerk_limited():
     assert lim.j_max[1] == pytest.approx(20.0 / 0.0265)
     tr = time_parameterise(garcia_point_to_point(), lim, TS)
     assert_valid(tr, lim)
-    jerk = np.abs(np.diff(tr.p[:, 1], n=3)) / TS**3
+    jerk = np.abs(np.diff(tr.p[:, 1], n=3)) / TS**3  # rounding allowance: see assert_valid
     assert jerk.max() <= 20.0 / 0.0265 * (1 + 1e-9)
     assert jerk.max() >= 0.95 * 20.0 / 0.0265  # the limit is actually used
     assert np.all(tr.p[:, 0] == 0.2)  # the head does not move
@@ -134,6 +137,11 @@ def test_garcia_ballbar():
     assert speed[lap == 0].max() <= v_c and speed[lap == 2].max() <= v_c
     assert np.mean(np.diff(speed[lap == 0]) >= -1e-9) > 0.9
     assert np.mean(np.diff(speed[lap == 2]) <= 1e-9) > 0.9
+    # Hand values: lap 2 takes 2 pi rho / v_c; lap 1 at least v_c / a_t (a_t = v_c^2 / (4 pi rho)),
+    # a little more where the per-axis box (not a_t) limits the acceleration.
+    assert abs(np.sum(lap == 1) * TS - 2 * math.pi * 0.1 / v_c) <= 2 * TS
+    t_acc = v_c / lim.a_path
+    assert t_acc - 2 * TS <= np.sum(lap == 0) * TS - 5 * TS <= 1.01 * t_acc
 
 
 # ------------------------------------------------------------------------- property tests
