@@ -541,10 +541,16 @@ class SafetyFilter:
 
         Returns ``None`` when the safe set is empty or no point of it passes the check.
         """
-        u_ref = np.asarray(u_ref, dtype=float).reshape(-1)
+        return self._project_r(np.asarray(u_ref, dtype=float).reshape(-1), self.rows.rhs(z0, a0))
+
+    def _passes_r(self, u: NDArray, r: NDArray) -> bool:
+        return bool(
+            np.all(np.isfinite(u)) and float(np.min(r - self.rows.D_u @ u)) >= -self.check_tol
+        )
+
+    def _project_r(self, u_ref: NDArray, r: NDArray) -> NDArray | None:
         if not np.all(np.isfinite(u_ref)):
             u_ref = np.zeros(self.rows.m)
-        r = self.rows.rhs(z0, a0)
         for shrink in (self.proj_margin, 0.0):
             S = self._safe_set_from_rhs(r - shrink)
             if S.shape[0] == 0:
@@ -552,11 +558,11 @@ class SafetyFilter:
             if self.rows.m == 2 and np.all(self.rows.D_u @ u_ref <= r - shrink):
                 return u_ref.copy()
             u = self._project(u_ref, S)
-            if self.passes(u, z0, a0):
+            if self._passes_r(u, r):
                 return u
             # Rounding put the projection just outside: fall back to an interior point.
             u = np.array([0.5 * (S[0] + S[1])]) if self.rows.m == 1 else S.mean(axis=0)
-            if self.passes(u, z0, a0):
+            if self._passes_r(u, r):
                 return u
         return None
 
@@ -568,11 +574,12 @@ class SafetyFilter:
         Among the minimisers the one nearest ``u_ref`` is returned. Closed form for one input,
         a three-variable HiGHS LP followed by an exact polygon projection for two.
         """
-        u_ref = np.asarray(u_ref, dtype=float).reshape(-1)
+        return self._recover_r(np.asarray(u_ref, dtype=float).reshape(-1), self.rows.rhs(z0, a0))
+
+    def _recover_r(self, u_ref: NDArray, r: NDArray) -> NDArray:
         if not np.all(np.isfinite(u_ref)):
             u_ref = np.zeros(self.rows.m)
         D = self.rows.D_u
-        r = self.rows.rhs(z0, a0)
         V = self._violable
         if self.rows.m == 1:
             d = D[V, 0]
@@ -647,18 +654,21 @@ class SafetyFilter:
         FilterResult
         """
         m = self.rows.m
+        D = self.rows.D_u
+        r = self.rows.d0 - self.rows.D_z @ z0 - self.rows.D_a @ a0
         if u_candidate is None:
             u_c = np.zeros(m)
-            ok = False
         else:
-            u_c = np.asarray(u_candidate, dtype=float).reshape(-1)
-            ok = self.passes(u_c, z0, a0)
-        if ok:
-            return FilterResult(u_c.copy(), False, False, self.margin(u_c, z0, a0), False)
-        u_ref = u_c if np.all(np.isfinite(u_c)) else np.zeros(m)
-        u = self.project(u_ref, z0, a0)
+            u_c = np.array(u_candidate, dtype=float).reshape(-1)
+            if np.all(np.isfinite(u_c)):
+                margin = float(np.min(r - D @ u_c))
+                if margin >= -self.check_tol:
+                    return FilterResult(u_c, False, False, margin, False)
+            else:
+                u_c = np.zeros(m)
+        u = self._project_r(u_c, r)
         if u is not None:
-            return FilterResult(u, True, False, self.margin(u, z0, a0), False)
-        u = self.recover(u_ref, z0, a0)
-        passed = self.passes(u, z0, a0)
-        return FilterResult(u, True, not passed, self.margin(u, z0, a0), True)
+            return FilterResult(u, True, False, float(np.min(r - D @ u)), False)
+        u = self._recover_r(u_c, r)
+        margin = float(np.min(r - D @ u))
+        return FilterResult(u, True, margin < -self.check_tol, margin, True)

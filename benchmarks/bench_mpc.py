@@ -1,0 +1,284 @@
+"""Per-step cost of the per-axis bounded-error MPC, side by side in one process.
+
+Not a test: prints a table and writes ``benchmarks/results/bench_mpc.json``.
+
+What runs: the head (3 states, 1 input) and beam (5 states, 2 inputs, 3 models switched by the
+head position) stand-in axes of ``tests/test_mpc.py`` (real structure, verified sets) in closed
+loop along a circle-like reference (a_x = -a_max cos, a_y = -a_max sin, 0.5 m/s, 5 m/s^2) under
+random disturbances in W. At every step the same state and preview are handed to
+
+* OSQP direct (:class:`mpc_gantry.mpc.AxisMPC`, the controller actually applied; warm-started),
+* the same QP in cvxpy solved by OSQP (warm start on) and by Clarabel,
+* the same matrices solved by Clarabel directly (:class:`mpc_gantry.mpc.ClarabelQP`),
+
+and the OSQP configuration sweep (horizon N, which later rows are carried, warm-start mode, the
+two segment-switching strategies) is run on the same sequences. Times are wall-clock
+(perf_counter): "solve" around the solver call only, "step" around the whole ``AxisMPC.step``
+(vector updates, solve, exact safety check/projection). Only ratios within one run mean anything
+on a shared machine.
+
+Usage: ``python benchmarks/bench_mpc.py [--steps 3000] [--quick]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+import invariant_sets  # noqa: E402, F401  (imported first: tests/invariant_sets/ must not shadow it)
+
+sys.path.append(str(ROOT / "tests"))  # the stand-in axes live with the tests
+
+from test_mpc import TS, Problem, beam_standin, head_standin  # noqa: E402
+
+from mpc_gantry.mpc import (  # noqa: E402
+    AxisModel,
+    AxisMPC,
+    ClarabelQP,
+    CvxpyAxisQP,
+    MPCSettings,
+)
+
+RESULTS = ROOT / "benchmarks" / "results"
+XM_SEGMENTS = (-0.05, 0.0, 0.05)  # beam models [m]; the head position picks one
+ME_D = 35.0 * 0.2  # head mass x offset d [kg m]: the known head torque is Me d x_ddot
+
+
+def circle_reference(steps: int, v: float = 0.5, a_max: float = 5.0):
+    """Reference accelerations [m/s^2] of a circle at speed v [m/s] (Euler reference model),
+    clipped so that |v_ref| <= 500 mm/s stays true (the generator's job)."""
+    w = a_max / v
+    t = TS * np.arange(steps)
+    ax = -a_max * np.cos(w * t)
+    ay = -a_max * np.sin(w * t)
+    vx, vy = 0.0, v * 1e3
+    for k in range(steps):
+        ax[k] = np.clip(ax[k], (-500 - vx) / (TS * 1e3), (500 - vx) / (TS * 1e3))
+        ay[k] = np.clip(ay[k], (-500 - vy) / (TS * 1e3), (500 - vy) / (TS * 1e3))
+        vx += ax[k] * TS * 1e3
+        vy += ay[k] * TS * 1e3
+    x_m = 0.05 * np.sin(w * t)  # head position [m], selects the beam segment
+    return ax, ay, x_m
+
+
+def segment_of(x_m: float) -> int:
+    edges = np.array([-0.025, 0.025])
+    return int(np.searchsorted(edges, x_m))
+
+
+def stats(x: list[float]) -> dict:
+    a = np.asarray(x, dtype=float)
+    return {
+        "median_us": float(np.median(a) * 1e6),
+        "p99_us": float(np.percentile(a, 99) * 1e6),
+        "max_us": float(np.max(a) * 1e6),
+    }
+
+
+def it_stats(x: list[int]) -> dict:
+    a = np.asarray(x)
+    return {"it_median": float(np.median(a)), "it_p99": float(np.percentile(a, 99)),
+            "it_max": int(np.max(a))}  # fmt: skip
+
+
+def run_sequence(head: Problem, beam: Problem, beam_models, steps: int, seed: int, N: int):
+    """Closed loop with the default controllers: returns the visited states and previews."""
+    ax, ay, x_m = circle_reference(steps + N + 1)
+    mx = head.mpc(N=N)
+    my = AxisMPC(beam_models, (beam.A, beam.b), beam.C, beam.U, MPCSettings(N=N, Q=1.0, R=0.1))
+    rng = np.random.default_rng(seed)
+    zx, zy = np.zeros(3), np.zeros(5)
+    zy[2] = zy[4] = 500.0  # on the reference: y_dot = v_ref = 0.5 m/s
+    seq = []
+    F, G = head.mod["F"], head.mod["G"]
+    acc_per_A = 60.0 / 35.0
+    for k in range(steps):
+        px = ax[k : k + N, None]
+        rx = mx.step(zx, px)
+        # Known head torque on the beam: Me d x_ddot, from the head plan (held past it).
+        xdd = acc_per_A * rx.u_plan[:, 0] if np.all(np.isfinite(rx.u_plan)) else np.zeros(N)
+        xdd[0] = acc_per_A * rx.u[0] - (60.0 / 35.0) * zx[1] * 1e-3
+        tau = np.clip(ME_D * xdd, -100.0, 100.0)
+        py = np.column_stack([ay[k : k + N], tau])
+        seg = segment_of(x_m[k])
+        ry = my.step(zy, py, segment=seg)
+        seq.append((zx.copy(), px.copy(), zy.copy(), py.copy(), seg))
+        wx = rng.uniform(-2, 2, size=1)
+        wy = rng.uniform(-1, 1, size=2) * beam.mod["w_max"]
+        zx = F @ zx + G @ rx.u + head.mod["E_a"] @ px[0] + head.mod["E_w"] @ wx
+        mod_y = beam_models[seg]
+        zy = mod_y.F @ zy + mod_y.G @ ry.u + mod_y.E_a @ py[0] + mod_y.E_w @ wy
+    return seq
+
+
+def bench_osqp(pb_or_models, P, C, U, seq_axis, settings: MPCSettings) -> dict:
+    mpc = AxisMPC(pb_or_models, P, C, U, settings)
+    solve, step, its = [], [], []
+    corr = rec = fb = 0
+    for z, a, s in seq_axis:
+        t0 = time.perf_counter()
+        r = mpc.step(z, a, segment=s)
+        step.append(time.perf_counter() - t0)
+        solve.append(r.solve_time_s)
+        its.append(r.iterations)
+        corr += r.corrected
+        rec += r.recovery
+        fb += r.fallback
+    out = {"solve": stats(solve), "step": stats(step), **it_stats(its)}
+    out.update(corrected=corr, recovery=rec, fallback=fb, steps=len(seq_axis))
+    return out, np.asarray(solve), np.asarray(step)
+
+
+def bench_others(mpc: AxisMPC, seq_axis, every: int) -> dict:
+    """cvxpy (OSQP, Clarabel) and direct Clarabel on the same states (single-model axes)."""
+    # One cvxpy problem per solver: switching the solver of one problem recompiles it each time.
+    cv = CvxpyAxisQP(mpc)
+    cv_cl = CvxpyAxisQP(mpc)
+    cl = ClarabelQP(mpc)
+    res: dict[str, dict] = {}
+    times: dict[str, list[float]] = {"cvxpy+OSQP": [], "cvxpy+Clarabel": [], "Clarabel direct": []}
+    inner: dict[str, list[float]] = {"cvxpy+OSQP": [], "cvxpy+Clarabel": []}
+    its_cl: list[int] = []
+    for j, (z, a, _s) in enumerate(seq_axis):
+        if j % every:
+            continue
+        _, _, dt = cv.solve(z, a, solver="OSQP", warm_start=True, eps_abs=1e-4, eps_rel=1e-4)
+        times["cvxpy+OSQP"].append(dt)
+        inner["cvxpy+OSQP"].append(cv.problem.solver_stats.solve_time or np.nan)
+        _, _, dt = cv_cl.solve(z, a, solver="CLARABEL")
+        times["cvxpy+Clarabel"].append(dt)
+        inner["cvxpy+Clarabel"].append(cv_cl.problem.solver_stats.solve_time or np.nan)
+        _, _, dt, it = cl.solve(z, a)
+        times["Clarabel direct"].append(dt)
+        its_cl.append(it)
+    for k, v in times.items():
+        res[k] = {"solve": stats(v), "samples": len(v)}
+        if k in inner:
+            res[k]["solver_reported"] = stats(inner[k])
+    res["Clarabel direct"].update(it_stats(its_cl))
+    return res
+
+
+def atomic_write_json(path: Path, data: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            json.dump(data, fh, indent=2)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--quick", action="store_true", help="fewer configurations")
+    ap.add_argument("--every", type=int, default=10, help="cvxpy/Clarabel on every k-th step")
+    args = ap.parse_args(argv)
+
+    t_setup = time.perf_counter()
+    head = Problem(head_standin())
+    beam = Problem(beam_standin(0.0))
+    mods = [beam_standin(x) for x in XM_SEGMENTS]
+    beam_models = [
+        AxisModel(F=m["F"], G=m["G"], E_a=m["E_a"], E_w=m["E_w"], W_A=m["W_A"], W_b=m["W_b"],
+                  H=m["H"])
+        for m in mods
+    ]  # fmt: skip
+    t_setup = time.perf_counter() - t_setup
+    print(f"stand-ins: head {head.A.shape[0]} facets, beam {beam.A.shape[0]} facets "
+          f"(built and verified in {t_setup:.1f} s)")  # fmt: skip
+
+    horizons = (10,) if args.quick else (10, 15, 20)
+    rows_opts = ("all", "none")
+    results: dict = {
+        "meta": {
+            "python": platform.python_version(),
+            "machine": platform.machine(),
+            "steps": args.steps,
+            "Ts_s": TS,
+            "head_facets": int(head.A.shape[0]),
+            "beam_facets": int(beam.A.shape[0]),
+            "beam_models": len(beam_models),
+        },
+        "osqp": [],
+        "others": {},
+    }
+    table: list[tuple] = []
+    for N in horizons:
+        seq = run_sequence(head, beam, beam_models, args.steps, args.seed, N)
+        seq_x = [(zx, px, 0) for zx, px, _, _, _ in seq]
+        seq_y = [(zy, py, s) for _, _, zy, py, s in seq]
+        configs = []
+        for later in rows_opts:
+            configs.append(dict(later_rows=later, warm_start="shift", switching="instances"))
+        if not args.quick or N == horizons[0]:
+            configs.append(dict(later_rows="none", warm_start="previous", switching="instances"))
+            configs.append(dict(later_rows="none", warm_start="none", switching="instances"))
+            configs.append(dict(later_rows="none", warm_start="shift", switching="update"))
+            configs.append(dict(later_rows="all", warm_start="shift", switching="update"))
+        for cfg in configs:
+            st = MPCSettings(N=N, Q=1.0, R=0.1, **cfg)
+            rx, sx, tx = bench_osqp(head.model, (head.A, head.b), head.C, head.U, seq_x, st)
+            ry, sy, ty = bench_osqp(beam_models, (beam.A, beam.b), beam.C, beam.U, seq_y, st)
+            # Both axes of one control step, as they run one after the other.
+            both = {"solve": stats(list(sx + sy)), "step": stats(list(tx + ty))}
+            entry = {"N": N, **cfg, "head": rx, "beam": ry, "both": both}
+            results["osqp"].append(entry)
+            for ax, r in (("head", rx), ("beam", ry)):
+                table.append((f"OSQP N={N} rows={cfg['later_rows']} ws={cfg['warm_start']} "
+                              f"sw={cfg['switching']}", ax, r["solve"]["median_us"],
+                              r["solve"]["p99_us"], r["solve"]["max_us"], r["step"]["median_us"],
+                              r["step"]["p99_us"], r["it_median"], r["it_max"], r["corrected"],
+                              r["recovery"]))  # fmt: skip
+            table.append((f"OSQP N={N} rows={cfg['later_rows']} ws={cfg['warm_start']} "
+                          f"sw={cfg['switching']}", "both", both["solve"]["median_us"],
+                          both["solve"]["p99_us"], both["solve"]["max_us"],
+                          both["step"]["median_us"], both["step"]["p99_us"], np.nan, np.nan,
+                          "", ""))  # fmt: skip
+        if N == horizons[0]:
+            for ax, pb, sq in (("head", head, seq_x), ("beam", beam, seq_y)):
+                mpc = pb.mpc(N=N)
+                sq1 = [(z, a, 0) for z, a, _ in sq]  # cvxpy build is single-model
+                oth = bench_others(mpc, sq1, args.every)
+                results["others"][ax] = oth
+                for name, r in oth.items():
+                    table.append((f"{name} N={N} rows=all", ax, r["solve"]["median_us"],
+                                  r["solve"]["p99_us"], r["solve"]["max_us"], np.nan, np.nan,
+                                  r.get("it_median", np.nan), r.get("it_max", np.nan),
+                                  "", ""))  # fmt: skip
+
+    # Both axes together per step (default configuration: first entry of the first horizon).
+    hdr = (f"{'configuration':44s} {'axis':5s} {'solve med':>9s} {'p99':>8s} {'max':>8s} "
+           f"{'step med':>9s} {'p99':>8s} {'it med':>6s} {'it max':>6s} {'corr':>5s} "
+           f"{'rec':>4s}")  # fmt: skip
+    print(hdr)
+    print("-" * len(hdr))
+    for row in table:
+        name, ax, m, p, mx, sm, sp, im, ix, c, rc = row
+        print(f"{name:44s} {ax:5s} {m:9.1f} {p:8.1f} {mx:8.1f} {sm:9.1f} {sp:8.1f} "
+              f"{im:6.0f} {ix:6.0f} {c!s:>5s} {rc!s:>4s}")  # fmt: skip
+    print("(times in microseconds; 'solve' = solver call only, 'step' = whole AxisMPC.step)")
+    out = RESULTS / "bench_mpc.json"
+    atomic_write_json(out, results)
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
