@@ -1,0 +1,333 @@
+"""Tests of the industrial baselines (independent-axis control, García-Herreros decoupling).
+
+What is checked, and against what:
+
+* the modal basis against the plant's own linearisation (``GantryPlant.linearise``, derived with
+  sympy by another module) and against G(28) frequencies quoted in ``docs/models.md``;
+* the anticipation sign and the whole feedforward chain against the nonlinear plant's
+  accelerations (model inversion must give back the reference accelerations);
+* García's experiments on the ETEL plant (Coulomb friction and quantisation on): the direction
+  of improvement of the synchronisation and position errors, and the peak drive force against a
+  hand-computed inverse-dynamics demand;
+* the Yuan circle on the laser cutter: bounded errors, decaying after the stop, no saturation.
+
+The figures are printed (``pytest -s``) and recorded in ``docs/baselines.md``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mpc_gantry import baselines as B
+from mpc_gantry.certify import build_limits, build_path, build_plant, build_trajectory
+from mpc_gantry.errors import InputError
+from mpc_gantry.machines import load_machine
+from mpc_gantry.plant import GantryPlant, PlantOptions
+from mpc_gantry.reference import time_parameterise
+from mpc_gantry.scenario import load_scenario
+from mpc_gantry.simulation import Feedback, simulate
+
+SETTLE_SAMPLES = 500  # rest samples after the move (0.5 s), so that settling is simulated too
+
+
+@pytest.fixture(scope="module")
+def etel():
+    return load_machine("etel_hgantry")
+
+
+@pytest.fixture(scope="module")
+def laser():
+    return load_machine("yuan2019_laser")
+
+
+def _padded(sc):
+    return time_parameterise(build_path(sc), build_limits(sc), sc.Ts, pad=(5, SETTLE_SAMPLES))
+
+
+_RUNS: dict = {}
+
+
+def _run(scenario: str, name: str, padded: bool = True):
+    key = (scenario, name, padded)
+    if key not in _RUNS:
+        sc = load_scenario(scenario)
+        m = load_machine(sc.machine)
+        traj = _padded(sc) if padded else build_trajectory(sc)
+        ctrl = B.make(name, sc, m)
+        _RUNS[key] = (simulate(build_plant(sc, m), ctrl, traj, m), traj, m)
+    return _RUNS[key]
+
+
+# ------------------------------------------------------------------------------- factory
+
+
+def test_make_rejects_unknown_name(etel):
+    sc = load_scenario("garcia_point_to_point")
+    with pytest.raises(InputError) as exc:
+        B.make("pid", sc, etel)
+    assert exc.value.field == "controller"
+    assert "independent" in exc.value.allowed and "decoupling" in exc.value.allowed
+
+
+def test_make_builds_both(etel):
+    sc = load_scenario("garcia_point_to_point")
+    assert isinstance(B.make("independent", sc, etel), B.IndependentAxisControl)
+    assert isinstance(B.make("decoupling", sc, etel), B.DecouplingControl)
+    assert B.make("decoupling", sc, etel).name == "decoupling"
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), True, "10"])
+def test_tunings_reject_bad_values(bad):
+    with pytest.raises(InputError) as exc:
+        B.IndependentTuning(bad, 10.0, 2.0, 2.0, 4.0, 4.0)
+    assert exc.value.field == "tuning.f_velocity_x"
+    with pytest.raises(InputError) as exc:
+        B.DecouplingTuning(5.0, 5.0, bad)
+    assert exc.value.field == "tuning.f_eta2"
+    with pytest.raises(InputError):
+        B.IndependentAxisControl(tuning="stiff")
+
+
+# ------------------------------------------------------------------------------ reference
+
+
+def test_reference_sampler_centres_euler_differences():
+    """On p = a t^2 / 2 the centred velocity is exactly a t_k and the acceleration exactly a."""
+
+    class T:
+        Ts = 1e-3
+        p = np.zeros((50, 2))
+        v = np.zeros((50, 2))
+
+    a, Ts = 7.0, 1e-3
+    t = np.arange(50) * Ts
+    T.p = np.c_[0.5 * a * t**2, -0.5 * a * t**2]
+    T.v = np.vstack([np.diff(T.p, axis=0) / Ts, np.zeros((1, 2))])
+    ref = B.ReferenceSampler(T, d=0.1)
+    for k in (1, 10, 47):
+        p, v, acc = ref.ref(k)
+        assert p == pytest.approx([T.p[k, 0], T.p[k, 1] + 0.1], abs=1e-15)
+        assert v == pytest.approx([a * t[k], -a * t[k]], rel=1e-9)
+        assert acc == pytest.approx([a, -a], rel=1e-9)
+    # Euler's v(k) itself is half a sample late: a Ts / 2 = 3.5 mm/s off
+    assert T.v[10, 0] - a * t[10] == pytest.approx(a * Ts / 2, rel=1e-9)
+
+
+# ---------------------------------------------------------------------------- modal basis
+
+
+@pytest.mark.parametrize("machine_name", ["etel_hgantry", "yuan2019_laser"])
+@pytest.mark.parametrize("x_m", [-0.2, 0.0, 0.13])
+def test_modal_basis_diagonalises_the_plants_linearisation(machine_name, x_m):
+    m = load_machine(machine_name)
+    cp = m.control_params()
+    M, C, K, _ = GantryPlant(m, 1e-3).linearise(x_m)
+    Ms, Cs, Ks = M[1:, 1:], C[1:, 1:], K[1:, 1:]  # beam subsystem (y_N, theta)
+    mt = B.modal_transform(cp, x_m)
+    Phi = np.array([[1.0, mt["phi12"]], [0.0, 1.0]])
+    Mm, Cm, Km = Phi.T @ Ms @ Phi, Phi.T @ Cs @ Phi, Phi.T @ Ks @ Phi
+    scale = np.abs(Ms).max()
+    assert abs(Mm[0, 1]) < 1e-12 * scale  # the eigenvector makes the inertia diagonal
+    assert Mm[0, 0] == pytest.approx(mt["m1"], rel=1e-12)
+    assert Mm[1, 1] == pytest.approx(mt["m2"], rel=1e-12)
+    assert Km == pytest.approx(np.diag([0.0, mt["k2"]]), rel=1e-12)
+    assert Cm[0, 0] == pytest.approx(mt["c1"], rel=1e-12)
+    assert Cm[1, 1] == pytest.approx(mt["c2"], rel=1e-12)
+    assert Cm[0, 1] == pytest.approx(mt["c12"], rel=1e-12, abs=1e-12)
+    # and w2 is the nonzero natural frequency of the undamped beam subsystem
+    w_plant = np.sqrt(np.max(np.linalg.eigvals(np.linalg.solve(Ms, Ks)).real))
+    assert mt["w2"] == pytest.approx(w_plant, rel=1e-10)
+
+
+def test_modal_basis_hand_values_etel(etel):
+    """G(29)/(33) with Table I at Y = 0.2 m, and G(28) as quoted in docs/models.md."""
+    cp = etel.control_params()
+    mt = B.modal_transform(cp, 0.2)
+    # m12 = Me x - Md L = 10.1*0.2 + 0.5*0.3625 = 2.20125; phi12 = -m12 / 53.8
+    assert mt["phi12"] == pytest.approx(-2.20125 / 53.8, rel=1e-12)
+    # J(0.2) = 1 + 0.05 + 20.9*0.3625^2 + 10.1*0.01 + 10.1*0.04
+    J = 1.0 + 0.05 + 20.9 * 0.3625**2 + 0.101 + 0.404
+    assert mt["m2"] == pytest.approx(J - 2.20125**2 / 53.8, rel=1e-12)
+    # G(28): 5.08 Hz at Y = 0 and 4.87 Hz at Y = -0.2 m
+    assert B.modal_transform(cp, 0.0)["w2"] / (2 * math.pi) == pytest.approx(5.08, abs=0.005)
+    assert B.modal_transform(cp, -0.2)["w2"] / (2 * math.pi) == pytest.approx(4.87, abs=0.005)
+
+
+# ---------------------------------------------------------------------------- feedforward
+
+
+def test_anticipation_cancels_the_head_reaction_on_the_plant(etel):
+    """G(24) in Yuan's coordinates: with the head accelerating from rest, the drives' force
+    pair F_1 = -Me d a / (2L), F_2 = +Me d a / (2L) leaves theta_ddot = 0 on the nonlinear
+    plant; the printed sign of G(24) doubles the rotation instead."""
+    cp = etel.control_params()
+    plant = GantryPlant(etel, 1e-3)
+    a = 20.0
+    Fx = cp.Me * a
+    pair = cp.Me * cp.d * a / (2 * cp.L)
+    q, qd = (0.2, 0.0, 0.0), (0.0, 0.0, 0.0)
+    free = plant.accelerations(q, qd, (Fx, 0.0, 0.0))
+    ours = plant.accelerations(q, qd, (Fx, -pair, pair))
+    printed = plant.accelerations(q, qd, (Fx, pair, -pair))
+    assert abs(free[2]) > 1.0  # the reaction is real: ~4.7 rad/s^2
+    assert abs(ours[2]) < 1e-9 * abs(free[2])
+    assert ours[0] == pytest.approx(a, rel=1e-12)
+    assert abs(ours[1]) < 1e-9
+    assert printed[2] == pytest.approx(2 * free[2], rel=1e-9)
+
+
+@pytest.mark.parametrize("machine_name", ["etel_hgantry", "yuan2019_laser"])
+def test_decoupling_feedforward_inverts_the_plant(machine_name):
+    """On the reference (theta = 0, no errors, integrators empty) the controller's forces give
+    the nonlinear plant exactly the reference accelerations (a_x, a_y, theta_ddot = 0)."""
+    m = load_machine(machine_name)
+    cp = m.control_params()
+    sc = load_scenario("garcia_diagonal")
+    traj = time_parameterise(build_path(sc), build_limits(sc), sc.Ts)
+    if machine_name == "yuan2019_laser":  # the laser's 10 A limits allow ~5 m/s^2: scale
+        traj = time_parameterise(build_path(sc), build_limits(sc).scaled(0.25), sc.Ts)
+    plant = GantryPlant(m, traj.Ts)
+    ref = B.ReferenceSampler(traj, cp.d)
+    ks = [k for k in range(1, traj.K) if np.all(np.abs(ref.v_c[k]) > 0.05)][::25]
+    assert len(ks) >= 3
+    for k in ks:
+        p, v, a = ref.ref(k)
+        ctrl = B.DecouplingControl()
+        ctrl.reset(traj, m)
+        L = cp.L
+        fb = Feedback(k=k, x_m=p[0], y_N=p[1], theta=0.0, x_dot_m=v[0], y_dot_N=v[1],
+                      theta_dot=0.0, y_1=p[1], y_2=p[1])
+        u, info = ctrl.control(fb)
+        acc = plant.accelerations((p[0], p[1], 0.0), (v[0], v[1], 0.0), u)
+        assert acc[0] == pytest.approx(a[0], rel=1e-9, abs=1e-9)
+        assert acc[1] == pytest.approx(a[1], rel=1e-9, abs=1e-9)
+        assert abs(acc[2]) < 1e-9 * max(1.0, abs(a[1]) / L)
+        assert info["force_1_N"] == pytest.approx(u[1] * cp.ky, rel=1e-12)
+
+
+# ---------------------------------------------------------------- García's experiments
+
+
+def _sync_um(res, m):
+    return res.summary()["sync_error_max_m"] * m.control_params().L * 1e6
+
+
+def _peak_beam_force(res):
+    return float(np.max(np.abs(np.c_[res.log["force_1_N"], res.log["force_2_N"]])))
+
+
+@pytest.mark.parametrize("scenario", ["garcia_point_to_point", "garcia_diagonal"])
+def test_garcia_decoupling_improves_synchronisation_and_position(scenario):
+    ind, traj, m = _run(scenario, "independent")
+    dec, _, _ = _run(scenario, "decoupling")
+    s_i, s_d = _sync_um(ind, m), _sync_um(dec, m)
+    moving = np.any(np.abs(traj.v) > 0, axis=1)
+    ey_i = np.max(np.abs(ind.e_y[moving])) * 1e6
+    ey_d = np.max(np.abs(dec.e_y[moving])) * 1e6
+    ex_i = np.max(np.abs(ind.e_x[moving])) * 1e6
+    ex_d = np.max(np.abs(dec.e_x[moving])) * 1e6
+    print(f"\n{scenario}: max |y2-y1| independent {s_i:.2f} um, decoupling {s_d:.3f} um; "
+          f"max |e_y| {ey_i:.1f} / {ey_d:.2f} um; max |e_x| {ex_i:.1f} / {ex_d:.2f} um; "
+          f"contour {ind.contour.max() * 1e6:.1f} / {dec.contour.max() * 1e6:.2f} um")
+    assert ind.events == [] and dec.events == []
+    # G sec. 4.1: better synchronisation, > 50 % less position error during the shifts
+    assert s_d < 0.5 * s_i
+    assert ey_d < 0.5 * ey_i
+    # both settle: 0.5 s after the stop the errors are back at the um level
+    for res in (ind, dec):
+        assert abs(res.e_y[-1]) < 2e-6 and abs(res.e_x[-1]) < 2e-6
+
+
+def _hand_peak_demand_point_to_point() -> float:
+    """Drive 2's force at the end of the constant-acceleration phase of the point-to-point move.
+
+    Jerk-limited ramp: a = 20 m/s^2 is held until the speed is 2 - 20 * 0.0265 / 2 = 1.735 m/s.
+    With theta = 0 held: f_yN = Mt a + (c_g1 + c_g2) v, f_theta = m12 a + (c_g2 - c_g1) L v,
+    F_2 = f_yN / 2 + f_theta / (2 L) + c_c2 (Table I numbers, head at 0.2 m).
+    """
+    a, v, L = 20.0, 2.0 - 20.0 * 0.0265 / 2.0, 0.3625
+    Mt, m12 = 22.8 + 10.1 + 10.2 + 10.7, 10.1 * 0.2 - (10.2 - 10.7) * L
+    f_yN = Mt * a + (14.5 + 20.3) * v
+    f_th = m12 * a + (20.3 - 14.5) * L * v
+    return f_yN / 2 + f_th / (2 * L) + 18.35
+
+
+def test_garcia_peak_force_is_the_inverse_dynamics_demand():
+    """G sec. 4.1 reports ~12 % lower peak X1/X2 force with decoupling. On this plant (rigid
+    cross-arm model, no base resonance, no detent forces) both controllers deliver the force the
+    motion physically needs; the peak of either is within 1 % of the hand-computed demand, so the
+    12 % reduction is NOT reproduced here (see docs/baselines.md)."""
+    hand = _hand_peak_demand_point_to_point()
+    ind, _, _ = _run("garcia_point_to_point", "independent")
+    dec, _, _ = _run("garcia_point_to_point", "decoupling")
+    pk_i, pk_d = _peak_beam_force(ind), _peak_beam_force(dec)
+    print(f"\npoint-to-point peak beam-drive force: hand demand {hand:.1f} N, independent "
+          f"{pk_i:.1f} N, decoupling {pk_d:.1f} N")
+    assert hand == pytest.approx(652.3, abs=0.1)
+    assert pk_d == pytest.approx(hand, rel=0.01)
+    assert pk_i == pytest.approx(hand, rel=0.01)
+    for scenario in ("garcia_point_to_point", "garcia_diagonal"):
+        ind, _, m = _run(scenario, "independent")
+        dec, _, _ = _run(scenario, "decoupling")
+        pk_i, pk_d = _peak_beam_force(ind), _peak_beam_force(dec)
+        print(f"{scenario}: peak |F_1|, |F_2| independent {pk_i:.1f} N, decoupling {pk_d:.1f} N "
+              f"({(pk_d / pk_i - 1) * 100:+.2f} %)")
+        assert abs(pk_d / pk_i - 1) < 0.01
+        # nothing saturated: the commanded forces are the applied ones
+        assert np.max(np.abs(ind.u_cmd[:, 1:])) < m.control_params().iy_max
+        assert np.max(np.abs(dec.u_cmd[:, 1:])) < m.control_params().iy_max
+
+
+def test_garcia_ballbar_radius_error():
+    """G sec. 4.2: decoupling reduces the maximum radius error by 33 % (direction asserted)."""
+    ind, traj, m = _run("garcia_ballbar", "independent")
+    dec, _, _ = _run("garcia_ballbar", "decoupling")
+    radius = np.hypot(ind.tool[:, 0], ind.tool[:, 1]) - 0.1
+    radius_d = np.hypot(dec.tool[:, 0], dec.tool[:, 1]) - 0.1
+    r_i, r_d = np.max(np.abs(radius)) * 1e6, np.max(np.abs(radius_d)) * 1e6
+    print(f"\nballbar max radius error independent {r_i:.1f} um, decoupling {r_d:.2f} um; "
+          f"sync {_sync_um(ind, m):.1f} / {_sync_um(dec, m):.2f} um")
+    assert r_d < (1 - 0.33) * r_i
+    # the radius error is the contour error of a circle
+    assert np.max(np.abs(radius_d)) == pytest.approx(dec.contour.max(), rel=1e-9)
+
+
+# ---------------------------------------------------------------------- Yuan circle, laser
+
+
+@pytest.mark.parametrize("name,bound_um", [("independent", 300.0), ("decoupling", 20.0)])
+def test_laser_circle_bounded(name, bound_um):
+    res, traj, m = _run("yuan2019_circle", name)
+    cp = m.control_params()
+    ex, ey = np.max(np.abs(res.e_x)) * 1e6, np.max(np.abs(res.e_y)) * 1e6
+    print(f"\nlaser circle {name}: max |e_x| {ex:.1f} um, max |e_y| {ey:.1f} um, max contour "
+          f"error {res.contour.max() * 1e6:.1f} um, max |theta| "
+          f"{res.summary()['max_abs_theta_rad'] * 1e6:.2f} urad, peak |i| "
+          f"{np.max(np.abs(res.u_cmd)):.2f} A")
+    assert res.events == []
+    assert ex < bound_um and ey < bound_um
+    # the loop is stable: 0.5 s after the stop the errors have decayed to a few um
+    assert abs(res.e_x[-1]) < 5e-6 and abs(res.e_y[-1]) < 5e-6
+    # the controller saturates nothing and the plant had nothing to clip
+    assert np.max(np.abs(res.u_cmd[:, 0])) < cp.ix_max
+    assert np.max(np.abs(res.u_cmd[:, 1:])) < cp.iy_max
+    assert np.array_equal(res.u_cmd, res.u_applied)
+
+
+def test_reported_forces_match_the_commanded_inputs():
+    res, _, m = _run("yuan2019_circle", "independent")
+    cp = m.control_params()
+    np.testing.assert_allclose(res.log["force_x_N"], res.u_cmd[:, 0] * cp.kx, rtol=1e-12)
+    np.testing.assert_allclose(res.log["force_1_N"], res.u_cmd[:, 1] * cp.ky, rtol=1e-12)
+    np.testing.assert_allclose(res.log["force_2_N"], res.u_cmd[:, 2] * cp.ky, rtol=1e-12)
+
+
+def test_plant_options_are_the_scenarios(etel):
+    """The García runs are on the plant with Coulomb friction and quantisation on."""
+    sc = load_scenario("garcia_diagonal")
+    plant = build_plant(sc, etel)
+    assert plant.options.quantise and plant.options.coulomb and plant.options.saturate
+    assert isinstance(plant.options, PlantOptions)
