@@ -18,7 +18,6 @@ by up to ``wbar T^2 / 4`` with zero net velocity change, which ``Ed W`` excludes
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -92,13 +91,22 @@ def _kernel(model: AxisModel, n_cells: int) -> np.ndarray:
 
 
 def _directions(n: int, scale: np.ndarray) -> np.ndarray:
-    """Facet directions: all nonzero {-1, 0, 1}^n combinations (n <= 4), or 48 for n = 2."""
-    if n == 2:
-        ang = np.linspace(0, 2 * np.pi, 48, endpoint=False)
-        D = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    else:
-        D = np.array([c for c in itertools.product((-1.0, 0.0, 1.0), repeat=n) if any(c)])
-    D = D / scale  # directions in the frame normalised by each coordinate's extent
+    """Facet directions in the frame normalised by each coordinate's extent.
+
+    The residual coordinates come in (position, velocity) pairs, strongly correlated within a
+    pair. Directions are taken in each pair's plane (16 per plane), so that the polytope is the
+    product of one polygon per pair: a sound outer approximation with few, well-conditioned facets
+    and vertices (cross-pair correlation, which is weak, is given away).
+    """
+    ang = np.linspace(0, 2 * np.pi, 16 if n > 2 else 48, endpoint=False)
+    circle = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    circle[np.abs(circle) < 1e-12] = 0.0  # exact axis directions
+    rows = []
+    for p0 in range(0, n - 1, 2):
+        D = np.zeros((circle.shape[0], n))
+        D[:, p0], D[:, p0 + 1] = circle[:, 0], circle[:, 1]
+        rows.append(D)
+    D = np.vstack(rows) / scale
     return D / np.linalg.norm(D, axis=1, keepdims=True)
 
 
@@ -144,7 +152,6 @@ def residual_set(
     h_axes = support(np.eye(n))
     scale = np.where(h_axes > 0, h_axes, 1.0)
     D = _directions(n, scale)
-    D = np.vstack([D, np.eye(n), -np.eye(n)])
     h = support(D)
     if np.any(h <= 0):
         # A zero-width direction (no disturbance at all): keep the set full-dimensional with a

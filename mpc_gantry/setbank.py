@@ -408,36 +408,36 @@ def compute_axis(problem: AxisProblem, algorithm: str, grow_iterations: int) -> 
         When no verified set results.
     """
     from invariant_sets.polytope import Polytope
-    from invariant_sets.rci import grow_rci, max_rci, rpi_inner
 
     S = Polytope(problem.S_A, problem.S_b)
     C = Polytope(problem.C_A, problem.C_b)
-    systems = list(problem.systems)
+    all_systems = list(problem.systems)
+    # Compute with a few models (the ends and the middle of the head range), verify with all:
+    # the verifier is the arbiter, and a model that fails it is added before recomputing.
+    n_mod = len(all_systems)
+    active = sorted({0, n_mod // 2, n_mod - 1})
     t0 = time.perf_counter()
-    seed = rpi_inner(systems, S, C, K=problem.K, K_a=problem.K_a)
-    res = seed
-    if seed.status != "converged" and algorithm != "max":
-        raise NotCertifiableError(
-            f"{problem.axis}-axis: no inner invariant set for these tolerances "
-            f"({seed.status}: {seed.message})"
-        )
-    if algorithm == "grow" and grow_iterations > 0:
-        grown = grow_rci(systems, S, seed, C=C, max_iter=grow_iterations)
-        if grown.rci and grown.status in ("converged", "stopped"):
-            res = grown
-    elif algorithm == "max":
-        res = max_rci(systems, S, C=C)
-        if not res.rci:
-            raise NotCertifiableError(f"{problem.axis}-axis: maximal RCI iteration: {res.message}")
+    rounds = 0
+    while True:
+        rounds += 1
+        res = _compute_once(problem, [all_systems[i] for i in active], S, C, algorithm,
+                            grow_iterations)
+        P = res.P.minimal(C)
+        A, b = np.array(P.A), np.array(P.b)
+        ver = verify(problem, A, b)
+        if ver["passed"] or len(active) == n_mod:
+            break
+        bad = ver.get("worst_model")
+        if bad is None or bad in active:
+            break
+        active = sorted(set(active) | {int(bad)})
     wall = time.perf_counter() - t0
-    P = res.P.minimal(C)
-    A, b = np.array(P.A), np.array(P.b)
-    ver = verify(problem, A, b)
     if not ver["passed"]:
         raise NotCertifiableError(
             f"{problem.axis}-axis set failed independent verification: {ver['message']} "
             f"(worst margin {ver['worst_margin']})"
         )
+    ver = ver | {"models_in_computation": active, "computation_rounds": rounds}
     names = problem.models[0].state_names
     extents = {
         nm: set_extent(A, b, problem.C_A, problem.C_b, np.eye(len(names))[i])
@@ -455,6 +455,27 @@ def compute_axis(problem: AxisProblem, algorithm: str, grow_iterations: int) -> 
         verification=ver,
         extents=extents,
     )
+
+
+def _compute_once(problem: AxisProblem, systems: list, S, C, algorithm: str, grow_iterations: int):
+    from invariant_sets.rci import grow_rci, max_rci, rpi_inner
+
+    seed = rpi_inner(systems, S, C, K=problem.K, K_a=problem.K_a)
+    res = seed
+    if seed.status != "converged" and algorithm != "max":
+        raise NotCertifiableError(
+            f"{problem.axis}-axis: no inner invariant set for these tolerances "
+            f"({seed.status}: {seed.message})"
+        )
+    if algorithm == "grow" and grow_iterations > 0:
+        grown = grow_rci(systems, S, seed, C=C, max_iter=grow_iterations)
+        if grown.rci and grown.status in ("converged", "stopped"):
+            res = grown
+    elif algorithm == "max":
+        res = max_rci(systems, S, C=C)
+        if not res.rci:
+            raise NotCertifiableError(f"{problem.axis}-axis: maximal RCI iteration: {res.message}")
+    return res
 
 
 def verify(problem: AxisProblem, A: np.ndarray, b: np.ndarray) -> dict:
