@@ -281,8 +281,9 @@ class DecouplingTuning:
 
     The PID of each decoupled coordinate (head x, translation eta_1, rotation eta_2) places a
     triple closed-loop pole at ``-w = -2 pi f`` on its modal model ``m s^2 + k``:
-    ``K_d = 3 m w``, ``K_p = 3 m w^2 - k`` (clipped at 0 when the mechanical stiffness alone is
-    larger, as for the laser cutter's 80 Hz rotation), ``K_i = m w^3``.
+    ``K_d = 3 m w``, ``K_p = 3 m w^2 - k``, ``K_i = m w^3``. When the mechanical stiffness
+    alone is larger (the laser cutter's rotation, ~80 Hz), ``K_p = 0`` and
+    ``K_i = w k / 3``: the loop then only adds damping and a slow integral.
 
     Attributes
     ----------
@@ -334,8 +335,14 @@ class DecouplingTuning:
 
 
 def _pid_gains(m: float, k: float, f: float) -> tuple[float, float, float]:
+    """``(K_p, K_i, K_d)`` for ``m s^2 + k`` (see :class:`DecouplingTuning`)."""
     w = 2.0 * math.pi * f
-    return max(3.0 * m * w * w - k, 0.0), m * w**3, 3.0 * m * w
+    kp = max(3.0 * m * w * w - k, 0.0)
+    # K_i = w (K_p + k) / 3 is m w^3 whenever K_p > 0 (the triple pole); when the mechanical
+    # stiffness alone exceeds 3 m w^2 it keeps the integral corner near w/3 instead of letting
+    # the integrator pole creep towards 0 (m w^3 / k: 0.09 rad/s for the laser's rotation).
+    # Routh: K_d (K_p + k) = 3 m w (K_p + k) > m K_i holds for every k >= 0.
+    return kp, w * (kp + k) / 3.0, 3.0 * m * w
 
 
 class DecouplingControl:

@@ -331,3 +331,76 @@ def test_plant_options_are_the_scenarios(etel):
     plant = build_plant(sc, etel)
     assert plant.options.quantise and plant.options.coulomb and plant.options.saturate
     assert isinstance(plant.options, PlantOptions)
+
+
+# ------------------------------------------------------------- linear closed-loop margins
+
+
+def _loop_matrices(ctrl, m, x_bar: float, Ts: float = 1e-3):
+    """Exact linear closed loop of the *code* (controller called as a black box at rest) with
+    the plant's own linearisation at x_bar, ZOH-discretised by the matrix exponential."""
+    from types import SimpleNamespace
+
+    from scipy.linalg import expm
+
+    cp = m.control_params()
+    traj = SimpleNamespace(Ts=Ts, p=np.tile([x_bar, -cp.d], (11, 1)), v=np.zeros((11, 2)),
+                           a=np.zeros((11, 2)))
+    ctrl.reset(traj, m)
+    n_i = ctrl.integ.size
+    L = cp.L
+
+    def ev(z):
+        ctrl.integ = z[6:].copy()
+        q, qd = z[:3], z[3:6]
+        fb = Feedback(k=1, x_m=x_bar + q[0], y_N=q[1], theta=q[2], x_dot_m=qd[0],
+                      y_dot_N=qd[1], theta_dot=qd[2], y_1=q[1] - L * q[2], y_2=q[1] + L * q[2])
+        u, _ = ctrl.control(fb)
+        return np.asarray(u, float), ctrl.integ.copy()
+
+    u0, i0 = ev(np.zeros(6 + n_i))
+    assert np.allclose(u0, 0.0) and np.allclose(i0, 0.0)  # at rest on the reference: no action
+    h = 1e-7
+    Ku = np.zeros((3, 6 + n_i))
+    KI = np.zeros((n_i, 6 + n_i))
+    for j in range(6 + n_i):
+        z = np.zeros(6 + n_i)
+        z[j] = h
+        u, i_next = ev(z)
+        Ku[:, j], KI[:, j] = u / h, i_next / h
+    M, C, K, Bm = GantryPlant(m, Ts).linearise(x_bar)
+    Mi = np.linalg.inv(M)
+    Ac = np.block([[np.zeros((3, 3)), np.eye(3)], [-Mi @ K, -Mi @ C]])
+    Bc = np.vstack([np.zeros((3, 3)), Mi @ Bm])
+    E = expm(np.block([[Ac, Bc], [np.zeros((3, 9))]]) * Ts)
+    Ad, Bd = E[:6, :6], E[:6, 6:]
+
+    def spectral_radius(g: float) -> float:
+        top = np.hstack([Ad, np.zeros((6, n_i))]) + g * Bd @ Ku
+        return float(np.max(np.abs(np.linalg.eigvals(np.vstack([top, KI])))))
+
+    return spectral_radius
+
+
+@pytest.mark.parametrize("machine_name", ["yuan2019_laser", "etel_hgantry"])
+@pytest.mark.parametrize("cls", [B.IndependentAxisControl, B.DecouplingControl])
+def test_tuning_is_stable_with_gain_margin(machine_name, cls):
+    """Stable on the linearised plant over the head travel, also with the plant gain (force
+    constant, masses) off by a factor 3 either way: the shipped tuning keeps >= 9.5 dB."""
+    m = load_machine(machine_name)
+    (x_lo, x_hi), _ = m.travel()
+    for x_bar in (0.95 * x_lo, 0.0, 0.95 * x_hi):
+        rho = _loop_matrices(cls(), m, x_bar)
+        r1 = rho(1.0)
+        print(f"\n{machine_name} {cls.name} x_m={x_bar:+.3f} m: spectral radius {r1:.5f}, "
+              f"x3 gain {rho(3.0):.5f}, x1/3 gain {rho(1 / 3):.5f}")
+        assert r1 < 1.0 and rho(3.0) < 1.0 and rho(1.0 / 3.0) < 1.0
+
+
+def test_an_overtuned_velocity_loop_is_caught():
+    """The margin check can fail: a 150 Hz velocity loop on the laser cutter (past its 41-50 Hz
+    anti-resonances and near the Nyquist rate) is unstable with 3x plant gain."""
+    m = load_machine("yuan2019_laser")
+    tuning = B.IndependentTuning(150.0, 150.0, 37.5, 37.5, 40.0, 40.0)
+    rho = _loop_matrices(B.IndependentAxisControl(tuning), m, 0.0)
+    assert rho(3.0) > 1.0
