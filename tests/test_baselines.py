@@ -239,6 +239,19 @@ def test_garcia_decoupling_improves_synchronisation_and_position(scenario):
     # both settle: 0.5 s after the stop the errors are back at the um level
     for res in (ind, dec):
         assert abs(res.e_y[-1]) < 2e-6 and abs(res.e_x[-1]) < 2e-6
+    # G sec. 4.1 (Fig. 5): shorter settling into G's +-1 um precision band
+    t_i, t_d = _settle_time(ind, traj), _settle_time(dec, traj)
+    print(f"{scenario}: settling into +-1 um after the stop: independent {t_i * 1e3:.0f} ms, "
+          f"decoupling {t_d * 1e3:.0f} ms")
+    assert t_d < t_i
+
+
+def _settle_time(res, traj, band: float = 1e-6) -> float:
+    """Time from the reference's stop until |e_x|, |e_y| stay within +-band [s]."""
+    k_stop = int(np.max(np.nonzero(np.any(traj.v != 0, axis=1))[0])) + 1
+    outside = np.nonzero(np.maximum(np.abs(res.e_x), np.abs(res.e_y)) > band)[0]
+    assert outside.size == 0 or outside[-1] < traj.K, "never settled inside the padding"
+    return max(0, (int(outside[-1]) + 1 if outside.size else 0) - k_stop) * traj.Ts
 
 
 def _hand_peak_demand_point_to_point() -> float:
