@@ -210,6 +210,9 @@ class MPCSettings:
     soft_weight : float
         Weight rho of the exact L-infinity penalty on the later-step slacks (per normalised row
         unit). Heavy by default.
+    soft_quadratic : float
+        Optional quadratic weight on the same slacks (per normalised row unit squared), added to
+        the exact linear penalty; it makes the slack part strictly convex, which helps ADMM.
     later_rows : "all", "none" or tuple of int
         Which P rows (indices into the given ``P``) are carried, softened, at steps 2..N.
     later_mixed : bool
@@ -244,7 +247,8 @@ class MPCSettings:
     R: Any = 1e-3
     Rd: Any = None
     soft_weight: float = 1e3
-    later_rows: Literal["all", "none"] | tuple[int, ...] = "all"
+    soft_quadratic: float = 100.0
+    later_rows: Literal["all", "none"] | tuple[int, ...] = "none"
     later_mixed: bool = True
     constrain_sets: bool = True
     warm_start: Literal["shift", "previous", "none"] = "shift"
@@ -546,6 +550,8 @@ class AxisMPC:
             raise InputError("settings.switching", st.switching, '"instances" or "update"')
         if not (np.isfinite(st.soft_weight) and st.soft_weight > 0):
             raise InputError("settings.soft_weight", st.soft_weight, "a finite number > 0")
+        if not (np.isfinite(st.soft_quadratic) and st.soft_quadratic >= 0):
+            raise InputError("settings.soft_quadratic", st.soft_quadratic, "a finite number >= 0")
         if not (np.isfinite(st.qp_backoff) and st.qp_backoff >= 0):
             raise InputError("settings.qp_backoff", st.qp_backoff, "a finite number >= 0")
         self.Q = _weight(st.Q, r, "settings.Q", definite=False)
@@ -720,6 +726,9 @@ class AxisMPC:
                 if Rd2 is not None and i < N - 1:
                     Pt.add(-Rd2, np.ones((m, m), bool), iu(i), iu(i + 1))
                 Pt.add(2.0 * HQH[si], mH, iz(i + 1), iz(i + 1), upper_only=True)
+            if st.soft_quadratic > 0 and n_sP + n_sY:
+                k = n_sP + n_sY
+                Pt.add(2.0 * st.soft_quadratic * np.eye(k), np.eye(k, dtype=bool), isP, isP)
             Pm, _ = Pt.csc((nx, nx))
             # ---- constraints ----
             At = _Triplets()
@@ -1125,12 +1134,12 @@ class CvxpyAxisQP:
                 )
             if lay["n_sP"]:
                 sP = cp.Variable(lay["n_sP"], nonneg=True)
-                cost += st.soft_weight * cp.sum(sP)
+                cost += st.soft_weight * cp.sum(sP) + st.soft_quadratic * cp.sum_squares(sP)
                 for j, i in enumerate(range(2, N + 1)):
                     cons.append(seg.A_sel @ z[i] <= seg.b_sel + sP[j])
             if lay["n_sY"]:
                 sY = cp.Variable(lay["n_sY"], nonneg=True)
-                cost += st.soft_weight * cp.sum(sY)
+                cost += st.soft_weight * cp.sum(sY) + st.soft_quadratic * cp.sum_squares(sY)
                 Yf = seg.Y_full
                 for j, i in enumerate(range(1, N)):
                     cons.append(

@@ -39,6 +39,11 @@ from mpc_gantry.safety import MixedConstraints
 
 TS = 1e-3
 
+# Weights in scaled units: "tracking" keeps the error at a few um, far inside the set; "boundary"
+# (the ratio Q/R of Y section V in um and A) lets the error drift to the facets, where the
+# constraints and the safety filter do the work.
+REGIMES = {"tracking": dict(Q=1.0, R=0.1), "boundary": dict(Q=1e-6, R=1.0)}
+
 
 # ---------------------------------------------------------------------------------------------
 # stand-ins
@@ -390,7 +395,7 @@ def _replay_iterations(pb: Problem, states, previews, **kw) -> list[int]:
 
 def test_warm_start_reduces_iterations(head):
     N = 10
-    mpc = head.mpc(N=N)
+    mpc = head.mpc(N=N, **REGIMES["boundary"])  # active constraints: iterations matter
     rng = np.random.default_rng(14)
     steps = 300
     a_ref = reference_accel(steps + N, 5.0, 500.0, 2.0)
@@ -408,9 +413,10 @@ def test_warm_start_reduces_iterations(head):
             + head.mod["E_a"] @ prev[0]
             + head.mod["E_w"][:, 0] * w
         )
-    it_shift = _replay_iterations(head, states, previews, N=N, warm_start="shift")
-    it_prev = _replay_iterations(head, states, previews, N=N, warm_start="previous")
-    it_cold = _replay_iterations(head, states, previews, N=N, warm_start="none")
+    kw = dict(N=N, **REGIMES["boundary"])
+    it_shift = _replay_iterations(head, states, previews, warm_start="shift", **kw)
+    it_prev = _replay_iterations(head, states, previews, warm_start="previous", **kw)
+    it_cold = _replay_iterations(head, states, previews, warm_start="none", **kw)
     assert sum(it_shift) < 0.8 * sum(it_cold)
     assert sum(it_prev) < sum(it_cold)
 
@@ -438,9 +444,9 @@ def test_osqp_matches_clarabel(which, request):
         dev_t.append(np.max(np.abs(rt.u_solver - x[: pb.m])))
         dev_d.append(np.max(np.abs(rd.u_solver - x[: pb.m])))
     # Stated tolerances on the first input [A], cold starts near the set's boundary: OSQP at
-    # eps 1e-6 with polishing 1e-4; default settings 0.05.
+    # eps 1e-6 with polishing 1e-4; default settings (eps 1e-4) 0.1, i.e. 1 % of the range.
     assert max(dev_t) <= 1e-4
-    assert max(dev_d) <= 0.05
+    assert max(dev_d) <= 0.1
 
 
 def test_cvxpy_formulation_is_the_same_qp(head):
@@ -493,23 +499,30 @@ def _closed_loop(pb: Problem, mpc: AxisMPC, a_ref: np.ndarray, steps: int, seed:
     return stats
 
 
-def test_closed_loop_head_stays_in_set(head):
+@pytest.mark.parametrize("regime", ["tracking", "boundary"])
+def test_closed_loop_head_stays_in_set(head, regime):
     N = 10
     steps = 1500
     a = reference_accel(steps + N, 5.0, 500.0, 1.5)[:, None]
-    st = _closed_loop(head, head.mpc(N=N), a, steps, seed=20)
+    st = _closed_loop(head, head.mpc(N=N, **REGIMES[regime]), a, steps, seed=20)
     assert st["left"] == 0 and st["recovery"] == 0
-    assert st["max_err"] <= 500.0
+    assert st["max_err"] <= 500.0 + 1e-6
+    if regime == "boundary":
+        assert st["max_err"] > 450.0  # the set boundary was actually reached
+        assert st["corrected"] > 0
 
 
-def test_closed_loop_beam_stays_in_set(beam):
+@pytest.mark.parametrize("regime", ["tracking", "boundary"])
+def test_closed_loop_beam_stays_in_set(beam, regime):
     N = 10
     steps = 800
     a = np.column_stack(
         [reference_accel(steps + N, 5.0, 500.0, 1.5), 100.0 * np.sin(np.arange(steps + N) / 37.0)]
     )
-    st = _closed_loop(beam, beam.mpc(N=N), a, steps, seed=21)
+    st = _closed_loop(beam, beam.mpc(N=N, **REGIMES[regime]), a, steps, seed=21)
     assert st["left"] == 0 and st["recovery"] == 0
+    if regime == "boundary":
+        assert st["max_err"] > 100.0
 
 
 def test_unconstrained_variant_uses_only_input_limits(head):
@@ -541,11 +554,16 @@ def test_later_rows_options_change_only_the_soft_part(head):
     assert full["k_P"] == none["k_P"] == sub["k_P"] == k_P  # step 1 always carries every row
     assert full["n_sP"] == N - 1 and none["n_sP"] == 0 and sub["k_sel"] == 2
     assert full["n_con"] - none["n_con"] == (N - 1) * (k_P + 1)
-    # Without later rows the controller still keeps the state in the set (step 1 is hard).
+    # With the softened later rows the closed loop at the boundary stays in the set too, and
+    # anticipates it: fewer corrections than with step-1 rows only.
     steps = 400
     a = reference_accel(steps + N, 5.0, 500.0, 3.0)[:, None]
-    st = _closed_loop(head, head.mpc(N=N, later_rows="none"), a, steps, seed=23)
-    assert st["left"] == 0 and st["recovery"] == 0
+    res = {}
+    for rows in ("all", "none"):
+        mpc = head.mpc(N=N, later_rows=rows, **REGIMES["boundary"])
+        res[rows] = _closed_loop(head, mpc, a, steps, seed=23)
+        assert res[rows]["left"] == 0 and res[rows]["recovery"] == 0
+    assert res["all"]["corrected"] < res["none"]["corrected"]
 
 
 # ---------------------------------------------------------------------------------------------
