@@ -7,7 +7,8 @@ is included. Reported per run: worst tracking errors, contour error, drive synch
 max |y_2 - y_1|, peak beam-drive and head forces, and the controller's own time per step (median,
 p99), measured side by side in the same process. On García's tests the decoupling controller is
 also run without each of its parts (anticipation G(24), Coulomb compensation, off-diagonal modal
-damping) to show what each buys.
+damping) to show what each buys, and once designed on a wrong model (``MISMATCH``) to show how
+much of its advantage survives model error.
 
 Prints a table and writes ``benchmarks/results/bench_baselines.json``.
 
@@ -38,6 +39,33 @@ SCENARIOS = ("garcia_point_to_point", "garcia_diagonal", "garcia_ballbar", "yuan
 SETTLE_SAMPLES = 500
 SETTLE_BAND_M = 1e-6  # G sec. 2.4: +-1 um steady-state positioning precision
 OUT = Path(__file__).resolve().parent / "results" / "bench_baselines.json"
+
+
+class Mismatched:
+    """A controller designed on a machine whose parameters differ from the plant's."""
+
+    def __init__(self, inner, changes: dict[str, float]):
+        self.inner = inner
+        self.name = inner.name
+        self.changes = changes
+
+    def reset(self, traj, machine) -> None:
+        p = machine.params
+        scaled = {k: getattr(p, k) * f for k, f in self.changes.items()}
+        model = dataclasses.replace(machine, params=dataclasses.replace(p, **scaled))
+        self.inner.reset(traj, model)
+
+    def control(self, fb):
+        return self.inner.control(fb)
+
+    def observe(self, fb_next):
+        return self.inner.observe(fb_next)
+
+
+#: model error for the robustness rows: payload +10 %, cross-arm -5 %, drive masses swapped in
+#: their difference (X1 +5 %, X2 -5 %), viscous friction +20 %, Coulomb friction -20 %
+MISMATCH = {"m_h": 1.10, "m_b": 0.95, "m_1": 1.05, "m_2": 0.95, "c_g1": 1.2, "c_g2": 1.2,
+            "c_y": 1.2, "c_c1": 0.8, "c_c2": 0.8, "c_cy": 0.8}
 
 
 class Timed:
@@ -122,6 +150,8 @@ def main() -> None:
                                   ("dec. G(37) diagonal C", {"full_modal_damping": False})):
                 tuning = dataclasses.replace(base, **change)
                 rows.append(run(scenario, label, B.DecouplingControl(tuning)))
+            rows.append(run(scenario, "dec. model mismatch",
+                            Mismatched(B.DecouplingControl(), MISMATCH)))
     hdr = (f"{'scenario':22s} {'controller':22s} {'|ex| um':>8s} {'|ey| um':>8s} "
            f"{'contour':>8s} {'sync um':>8s} {'F12 pk N':>9s} {'Fx pk N':>8s} "
            f"{'settle ms':>9s} {'ctrl us':>8s} {'p99 us':>7s}")

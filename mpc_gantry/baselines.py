@@ -279,16 +279,23 @@ def modal_transform(cp: ControlParams, x_m: float) -> dict[str, float]:
 class DecouplingTuning:
     """Settings of García-Herreros's decoupling controller.
 
-    The PID of each decoupled coordinate (head x, translation eta_1, rotation eta_2) places a
-    triple closed-loop pole at ``-w = -2 pi f`` on its modal model ``m s^2 + k``:
-    ``K_d = 3 m w``, ``K_p = 3 m w^2 - k``, ``K_i = m w^3``. When the mechanical stiffness
-    alone is larger (the laser cutter's rotation, ~80 Hz), ``K_p = 0`` and
-    ``K_i = w k / 3``: the loop then only adds damping and a slow integral.
+    A cascade ``P (f_position) / PI (f_velocity, f_integral)`` with velocity feedforward is,
+    from the position error ``e``, exactly the PID ``F = K_v e_dot + (K_v K_p + K_i) e +
+    K_i K_p int(e)``. The PID of each decoupled coordinate (head x, translation eta_1, rotation
+    eta_2) uses those gains per unit of its modal mass ``m``: ``K_d = m w_v``,
+    ``K_p = m w_v (w_p + w_i) - k``, ``K_i = m w_v w_i w_p`` (``w = 2 pi f``), so on each modal
+    model ``m s^2 + k`` it places the closed-loop poles the independent cascade places on a pure
+    mass. The feedback of both baselines is then the same in kind and strength, and the
+    comparison credits what García adds: the modal basis, the model-inversion feedforward and
+    the anticipation. Where the stiffness alone exceeds ``m w_v (w_p + w_i)`` (the laser's
+    80 Hz rotation) ``K_p = 0`` and ``K_i = k w_i w_p / (w_p + w_i)`` keeps the integral corner
+    there (``m w_v w_i w_p`` would put the integrator pole at ``m w_v w_i w_p / k``, near 0);
+    Routh's condition ``K_d (K_p + k) > m K_i`` holds in both branches.
 
     Attributes
     ----------
-    f_x, f_eta1, f_eta2 : float
-        PID bandwidths of the head, translation and rotation loops [Hz].
+    f_velocity, f_integral, f_position : float
+        Cascade-equivalent bandwidths of every decoupled coordinate [Hz].
     coulomb_ff : bool
         Add Coulomb friction compensation ``f_c tanh(v_ref / v_c)`` per drive (G Table I
         identifies c_c1, c_c2, c_cy); an extension of G(40)-(42), which list masses, viscous
@@ -296,8 +303,7 @@ class DecouplingTuning:
     coulomb_v_scale : float
         ``v_c`` [m/s]: the compensation fades in over a few mm/s so it does not chatter at rest.
         The default 3 mm/s is the identified friction model of the shipped plant (its ``tanh``
-        regularisation scale, ``PlantOptions.coulomb_v_scale_mps``). With 1 mm/s the mismatch
-        at the ballbar's final stop raises the worst head error from 9 um to 34 um.
+        regularisation scale, ``PlantOptions.coulomb_v_scale_mps``).
     full_modal_damping : bool
         Keep the off-diagonal modal damping ``c12`` (exact for the linear model; G(37)-(38)
         neglect it) in the feedforward.
@@ -305,44 +311,44 @@ class DecouplingTuning:
         Apply G(24), the feedforward of the head's reaction torque.
     """
 
-    f_x: float
-    f_eta1: float
-    f_eta2: float
+    f_velocity: float
+    f_integral: float
+    f_position: float
     coulomb_ff: bool = True
     coulomb_v_scale: float = 3e-3
     full_modal_damping: bool = True
     anticipation: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("f_x", "f_eta1", "f_eta2"):
+        for name in ("f_velocity", "f_integral", "f_position"):
             _positive(f"tuning.{name}", getattr(self, name), "Hz")
         _positive("tuning.coulomb_v_scale", self.coulomb_v_scale, "m/s")
 
     @classmethod
     def for_machine(cls, machine: Machine) -> DecouplingTuning:
-        """Bandwidths matched to :meth:`IndependentTuning.for_machine`.
+        """The beam-drive bandwidths of :meth:`IndependentTuning.for_machine` (laser 15 / 3.75 /
+        4 Hz, ETEL 25 / 6.25 / 6 Hz) on every decoupled coordinate."""
+        t = IndependentTuning.for_machine(machine)
+        return cls(f_velocity=t.f_velocity_y, f_integral=t.f_integral_y,
+                   f_position=t.f_position_y)
 
-        The triple-pole PID has the static stiffness ``3 m w^2``; the cascade has ``m w_v w_p``.
-        Equal stiffness gives ``f = sqrt(f_v f_p / 3)``: 4.5 Hz for the laser cutter (15 Hz,
-        4 Hz), 7 Hz for the ETEL gantry (25 Hz, 6 Hz), on every decoupled coordinate, so that the
-        comparison credits the model-based structure, not a stiffer loop.
+    def pid_gains(self, m: float, k: float = 0.0) -> tuple[float, float, float]:
+        """``(K_p [N/m], K_i [N/(m s)], K_d [N s/m])`` for the modal model ``m s^2 + k``
+        (rotational units for eta_2: N m/rad, N m/(rad s), N m s/rad).
+
+        Parameters
+        ----------
+        m : float
+            Modal mass [kg] or inertia [kg m^2].
+        k : float
+            Modal stiffness [N/m] or [N m/rad].
         """
-        if machine.kind == "yuan":
-            f = math.sqrt(15.0 * 4.0 / 3.0)
-        else:
-            f = math.sqrt(25.0 * 6.0 / 3.0)
-        return cls(f_x=f, f_eta1=f, f_eta2=f)
-
-
-def _pid_gains(m: float, k: float, f: float) -> tuple[float, float, float]:
-    """``(K_p, K_i, K_d)`` for ``m s^2 + k`` (see :class:`DecouplingTuning`)."""
-    w = 2.0 * math.pi * f
-    kp = max(3.0 * m * w * w - k, 0.0)
-    # K_i = w (K_p + k) / 3 is m w^3 whenever K_p > 0 (the triple pole); when the mechanical
-    # stiffness alone exceeds 3 m w^2 it keeps the integral corner near w/3 instead of letting
-    # the integrator pole creep towards 0 (m w^3 / k: 0.09 rad/s for the laser's rotation).
-    # Routh: K_d (K_p + k) = 3 m w (K_p + k) > m K_i holds for every k >= 0.
-    return kp, w * (kp + k) / 3.0, 3.0 * m * w
+        tau = 2.0 * math.pi
+        wv, wi, wp = tau * self.f_velocity, tau * self.f_integral, tau * self.f_position
+        a1 = wv * (wp + wi)
+        if m * a1 >= k:
+            return m * a1 - k, m * wv * wi * wp, m * wv
+        return 0.0, k * wi * wp / (wp + wi), m * wv
 
 
 class DecouplingControl:
@@ -403,11 +409,7 @@ class DecouplingControl:
         eta1_dot = fb.y_dot_N - phi12 * fb.theta_dot
         e = np.array([p_r[0] - fb.x_m, p_r[1] - eta1, 0.0 - fb.theta])
         e_dot = np.array([v_r[0] - fb.x_dot_m, v_r[1] - eta1_dot, 0.0 - fb.theta_dot])
-        gains = (
-            _pid_gains(cp.Me, 0.0, t.f_x),
-            _pid_gains(mt["m1"], 0.0, t.f_eta1),
-            _pid_gains(mt["m2"], mt["k2"], t.f_eta2),
-        )
+        gains = (t.pid_gains(cp.Me), t.pid_gains(mt["m1"]), t.pid_gains(mt["m2"], mt["k2"]))
         fb_force = np.array([kp * e[i] + ki * self.integ[i] + kd * e_dot[i]
                              for i, (kp, ki, kd) in enumerate(gains)])
         self.integ = self.integ + self.Ts * e

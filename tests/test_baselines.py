@@ -85,8 +85,8 @@ def test_tunings_reject_bad_values(bad):
         B.IndependentTuning(bad, 10.0, 2.0, 2.0, 4.0, 4.0)
     assert exc.value.field == "tuning.f_velocity_x"
     with pytest.raises(InputError) as exc:
-        B.DecouplingTuning(5.0, 5.0, bad)
-    assert exc.value.field == "tuning.f_eta2"
+        B.DecouplingTuning(25.0, 6.0, bad)
+    assert exc.value.field == "tuning.f_position"
     with pytest.raises(InputError):
         B.IndependentAxisControl(tuning="stiff")
 
@@ -408,6 +408,21 @@ def test_tuning_is_stable_with_gain_margin(machine_name, cls):
         print(f"\n{machine_name} {cls.name} x_m={x_bar:+.3f} m: spectral radius {r1:.5f}, "
               f"x3 gain {rho(3.0):.5f}, x1/3 gain {rho(1 / 3):.5f}")
         assert r1 < 1.0 and rho(3.0) < 1.0 and rho(1.0 / 3.0) < 1.0
+
+
+def test_decoupling_pid_is_the_cascade_per_unit_mass():
+    """On a pure mass the modal PID has the cascade's gains (P/PI from the position error:
+    K_d = K_v, K_p = K_v K_p' + K_i, K_i = K_i' K_p'), hand-computed for the ETEL numbers."""
+    m = load_machine("etel_hgantry")
+    ti, td = B.IndependentTuning.for_machine(m), B.DecouplingTuning.for_machine(m)
+    mass = 26.9
+    wv, wi, wp = (2 * math.pi * f for f in (ti.f_velocity_y, ti.f_integral_y, ti.f_position_y))
+    kv, ki = mass * wv, mass * wv * wi
+    assert td.pid_gains(mass) == pytest.approx((kv * wp + ki, ki * wp, kv), rel=1e-12)
+    # with a spring: K_p drops by k; a spring stiffer than the loop clips K_p at 0
+    assert td.pid_gains(mass, 1000.0)[0] == pytest.approx(kv * wp + ki - 1000.0, rel=1e-12)
+    kp, ki_stiff, kd = td.pid_gains(mass, 1e9)
+    assert kp == 0.0 and kd == pytest.approx(kv) and kd * 1e9 > mass * ki_stiff
 
 
 def test_an_overtuned_velocity_loop_is_caught():
