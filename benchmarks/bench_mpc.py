@@ -46,6 +46,7 @@ from mpc_gantry.mpc import (  # noqa: E402
     ClarabelQP,
     CvxpyAxisQP,
     MPCSettings,
+    OSQPSettings,
 )
 
 RESULTS = ROOT / "benchmarks" / "results"
@@ -90,11 +91,13 @@ def it_stats(x: list[int]) -> dict:
             "it_max": int(np.max(a))}  # fmt: skip
 
 
-def run_sequence(head: Problem, beam: Problem, beam_models, steps: int, seed: int, N: int):
+def run_sequence(
+    head: Problem, beam: Problem, beam_models, steps: int, seed: int, N: int, weights: dict
+):
     """Closed loop with the default controllers: returns the visited states and previews."""
     ax, ay, x_m = circle_reference(steps + N + 1)
-    mx = head.mpc(N=N)
-    my = AxisMPC(beam_models, (beam.A, beam.b), beam.C, beam.U, MPCSettings(N=N, Q=1.0, R=0.1))
+    mx = head.mpc(N=N, **weights)
+    my = AxisMPC(beam_models, (beam.A, beam.b), beam.C, beam.U, MPCSettings(N=N, **weights))
     rng = np.random.default_rng(seed)
     zx, zy = np.zeros(3), np.zeros(5)
     zy[2] = zy[4] = 500.0  # on the reference: y_dot = v_ref = 0.5 m/s
@@ -183,6 +186,105 @@ def atomic_write_json(path: Path, data: dict) -> None:
         raise
 
 
+class CondensedDAQP:
+    """The same QP condensed onto the inputs (states eliminated) and solved by DAQP (dense dual
+    active set). Only for ``later_rows="none"`` and no Rd: then the decision variables are
+    u_0..u_{N-1}, the input box becomes simple bounds, and the step-1 rows act on u_0 only."""
+
+    def __init__(self, mpc: AxisMPC, segment: int = 0):
+        import daqp
+
+        st = mpc.settings
+        if st.later_rows != "none" or mpc.Rd is not None or mpc._U_box is None:
+            raise ValueError("CondensedDAQP: needs later_rows='none', Rd=None and a box U")
+        self.daqp = daqp
+        seg = mpc._segs[segment]
+        n, m, p, N = mpc.n, mpc.m, mpc.p, mpc.N
+        F = np.asarray(seg.model.F, float)
+        G = np.asarray(seg.model.G, float).reshape(n, m)
+        Ea = np.asarray(seg.model.E_a, float).reshape(n, p)
+        Hq = seg.model.H.T @ mpc.Q @ seg.model.H
+        Fp = [np.linalg.matrix_power(F, i) for i in range(N + 1)]
+        Sx = np.vstack([Fp[i] for i in range(1, N + 1)])
+        Su = np.zeros((N * n, N * m))
+        Sa = np.zeros((N * n, N * p))
+        for i in range(1, N + 1):
+            for j in range(i):
+                Su[(i - 1) * n : i * n, j * m : (j + 1) * m] = Fp[i - 1 - j] @ G
+                Sa[(i - 1) * n : i * n, j * p : (j + 1) * p] = Fp[i - 1 - j] @ Ea
+        Qb = np.kron(np.eye(N), Hq)
+        self.H = 2.0 * (Su.T @ Qb @ Su + np.kron(np.eye(N), mpc.R))
+        self.fx = 2.0 * Su.T @ Qb @ Sx
+        self.fa = 2.0 * Su.T @ Qb @ Sa
+        lo, hi = mpc._U_box
+        self.lb = np.tile(lo, N)
+        self.ub = np.tile(hi, N)
+        rows = [seg.A_n @ G]
+        self.rz = [seg.A_n @ F]
+        self.ra = [seg.A_n @ Ea]
+        self.r0 = [seg.b1 - st.qp_backoff]
+        if seg.Y_full is not None:
+            rows.append(seg.Y_full[:, n : n + m])
+            self.rz.append(seg.Y_full[:, :n])
+            self.ra.append(seg.Y_full[:, n + m :])
+            self.r0.append(seg.Y_b)
+        k = sum(r.shape[0] for r in rows)
+        self.A = np.zeros((k, N * m))
+        self.A[:, :m] = np.vstack(rows)
+        self.rz = np.vstack(self.rz)
+        self.ra = np.vstack(self.ra)
+        self.r0 = np.concatenate(self.r0)
+        self.N, self.m, self.p = N, m, p
+        self.x_prev = None
+
+    def solve(self, z0: np.ndarray, a: np.ndarray):
+        a = np.asarray(a, float).reshape(self.N, self.p)
+        f = self.fx @ z0 + self.fa @ a.reshape(-1)
+        bu = np.concatenate([self.ub, self.r0 - self.rz @ z0 - self.ra @ a[0]])
+        bl = np.concatenate([self.lb, np.full(self.A.shape[0], -1e30)])
+        t0 = time.perf_counter()
+        x, _fval, flag, info = self.daqp.solve(self.H, f, self.A, bu, bl)
+        dt = time.perf_counter() - t0
+        return np.asarray(x), int(flag), dt, int(info["iterations"])
+
+
+def bench_daqp(mpc: AxisMPC, seq_axis, ref: ClarabelQP | None) -> dict | None:
+    try:
+        solver = CondensedDAQP(mpc)
+    except ImportError:
+        return None
+    times, its, dev, bad = [], [], [], 0
+    for j, (z, a, _s) in enumerate(seq_axis):
+        x, flag, dt, it = solver.solve(z, a)
+        times.append(dt)
+        its.append(it)
+        bad += flag != 1
+        if ref is not None and j % 50 == 0:
+            xr = ref.solve(z, a)[0]
+            dev.append(float(np.max(np.abs(x[: mpc.m] - xr[: mpc.m]))))
+    out = {"solve": stats(times), **it_stats(its), "not_optimal": bad, "samples": len(times)}
+    if dev:
+        out["max_abs_du0_vs_clarabel_A"] = max(dev)
+    return out
+
+
+REGIMES = {
+    # Error a few um, far inside the sets: constraints inactive.
+    "tracking": dict(Q=1.0, R=0.1),
+    # Q/R of the order of Y section V's (1e5 1/m^2 and 0.02 1/A^2, i.e. 1e-7 1/um^2 and 0.02):
+    # the error drifts to the facets, the step-1 rows are active.
+    "boundary": dict(Q=1e-6, R=1.0),
+}
+
+
+def _row(name: str, ax: str, r: dict) -> tuple:
+    step = r.get("step", {})
+    return (name, ax, r["solve"]["median_us"], r["solve"]["p99_us"], r["solve"]["max_us"],
+            step.get("median_us", np.nan), step.get("p99_us", np.nan),
+            r.get("it_median", np.nan), r.get("it_max", np.nan), r.get("corrected", ""),
+            r.get("recovery", ""))  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=3000)
@@ -202,78 +304,79 @@ def main(argv: list[str] | None = None) -> int:
     ]  # fmt: skip
     t_setup = time.perf_counter() - t_setup
     print(f"stand-ins: head {head.A.shape[0]} facets, beam {beam.A.shape[0]} facets "
-          f"(built and verified in {t_setup:.1f} s)")  # fmt: skip
+          f"(built and verified in {t_setup:.1f} s); load average {os.getloadavg()[0]:.1f} "
+          f"on {os.cpu_count()} cores")  # fmt: skip
 
     horizons = (10,) if args.quick else (10, 15, 20)
-    rows_opts = ("all", "none")
     results: dict = {
         "meta": {
             "python": platform.python_version(),
             "machine": platform.machine(),
+            "cpu_count": os.cpu_count(),
+            "load_average_start": os.getloadavg()[0],
             "steps": args.steps,
             "Ts_s": TS,
             "head_facets": int(head.A.shape[0]),
             "beam_facets": int(beam.A.shape[0]),
             "beam_models": len(beam_models),
+            "regimes": REGIMES,
         },
         "osqp": [],
         "others": {},
     }
     table: list[tuple] = []
-    for N in horizons:
-        seq = run_sequence(head, beam, beam_models, args.steps, args.seed, N)
-        seq_x = [(zx, px, 0) for zx, px, _, _, _ in seq]
-        seq_y = [(zy, py, s) for _, _, zy, py, s in seq]
-        configs = []
-        for later in rows_opts:
-            configs.append(dict(later_rows=later, warm_start="shift", switching="instances"))
-        if not args.quick or N == horizons[0]:
-            configs.append(dict(later_rows="none", warm_start="previous", switching="instances"))
-            configs.append(dict(later_rows="none", warm_start="none", switching="instances"))
-            configs.append(dict(later_rows="none", warm_start="shift", switching="update"))
-            configs.append(dict(later_rows="all", warm_start="shift", switching="update"))
-        for cfg in configs:
-            st = MPCSettings(N=N, Q=1.0, R=0.1, **cfg)
-            rx, sx, tx = bench_osqp(head.model, (head.A, head.b), head.C, head.U, seq_x, st)
-            ry, sy, ty = bench_osqp(beam_models, (beam.A, beam.b), beam.C, beam.U, seq_y, st)
-            # Both axes of one control step, as they run one after the other.
-            both = {"solve": stats(list(sx + sy)), "step": stats(list(tx + ty))}
-            entry = {"N": N, **cfg, "head": rx, "beam": ry, "both": both}
-            results["osqp"].append(entry)
-            for ax, r in (("head", rx), ("beam", ry)):
-                table.append((f"OSQP N={N} rows={cfg['later_rows']} ws={cfg['warm_start']} "
-                              f"sw={cfg['switching']}", ax, r["solve"]["median_us"],
-                              r["solve"]["p99_us"], r["solve"]["max_us"], r["step"]["median_us"],
-                              r["step"]["p99_us"], r["it_median"], r["it_max"], r["corrected"],
-                              r["recovery"]))  # fmt: skip
-            table.append((f"OSQP N={N} rows={cfg['later_rows']} ws={cfg['warm_start']} "
-                          f"sw={cfg['switching']}", "both", both["solve"]["median_us"],
-                          both["solve"]["p99_us"], both["solve"]["max_us"],
-                          both["step"]["median_us"], both["step"]["p99_us"], np.nan, np.nan,
-                          "", ""))  # fmt: skip
-        if N == horizons[0]:
-            for ax, pb, sq in (("head", head, seq_x), ("beam", beam, seq_y)):
-                mpc = pb.mpc(N=N)
-                sq1 = [(z, a, 0) for z, a, _ in sq]  # cvxpy build is single-model
-                oth = bench_others(mpc, sq1, args.every)
-                results["others"][ax] = oth
-                for name, r in oth.items():
-                    table.append((f"{name} N={N} rows=all", ax, r["solve"]["median_us"],
-                                  r["solve"]["p99_us"], r["solve"]["max_us"], np.nan, np.nan,
-                                  r.get("it_median", np.nan), r.get("it_max", np.nan),
-                                  "", ""))  # fmt: skip
+    for regime, w in REGIMES.items():
+        for N in horizons:
+            seq = run_sequence(head, beam, beam_models, args.steps, args.seed, N, w)
+            seq_x = [(zx, px, 0) for zx, px, _, _, _ in seq]
+            seq_y = [(zy, py, s) for _, _, zy, py, s in seq]
+            configs = [dict(later_rows=r) for r in ("none", "all")]
+            if N == horizons[0]:
+                configs += [
+                    dict(later_rows="none", warm_start="previous"),
+                    dict(later_rows="none", warm_start="none"),
+                    dict(later_rows="none", switching="update"),
+                    dict(later_rows="none", osqp_bindings="wrapper"),
+                    dict(later_rows="none", osqp=OSQPSettings(eps_abs=1e-3, eps_rel=1e-3)),
+                ]
+            for cfg in configs:
+                st = MPCSettings(N=N, **w, **cfg)
+                rx, sx, tx = bench_osqp(head.model, (head.A, head.b), head.C, head.U, seq_x, st)
+                ry, sy, ty = bench_osqp(beam_models, (beam.A, beam.b), beam.C, beam.U, seq_y, st)
+                # Both axes of one control step, as they run one after the other.
+                both = {"solve": stats(list(sx + sy)), "step": stats(list(tx + ty))}
+                label = ", ".join(
+                    f"{k}={v.eps_abs if k == 'osqp' else v}".replace("osqp=", "eps=")
+                    for k, v in cfg.items()
+                )
+                results["osqp"].append({"regime": regime, "N": N, "config": label,
+                                        "head": rx, "beam": ry, "both": both})  # fmt: skip
+                name = f"[{regime}] OSQP N={N} {label}"
+                table += [_row(name, "head", rx), _row(name, "beam", ry), _row(name, "both", both)]
+            if N == horizons[0]:
+                for ax, pb, sq in (("head", head, seq_x), ("beam", beam, seq_y)):
+                    mpc = pb.mpc(N=N, **w)
+                    sq1 = [(z, a, 0) for z, a, _ in sq]  # the comparison builds are single-model
+                    oth = bench_others(mpc, sq1, args.every)
+                    dq = bench_daqp(mpc, sq1, ClarabelQP(mpc))
+                    if dq is not None:
+                        oth["DAQP condensed"] = dq
+                    results["others"][f"{regime}/{ax}"] = oth
+                    for nm, r in oth.items():
+                        table.append(_row(f"[{regime}] {nm} N={N} later_rows=none", ax, r))
 
-    # Both axes together per step (default configuration: first entry of the first horizon).
-    hdr = (f"{'configuration':44s} {'axis':5s} {'solve med':>9s} {'p99':>8s} {'max':>8s} "
+    hdr = (f"{'configuration':62s} {'axis':5s} {'solve med':>9s} {'p99':>8s} {'max':>8s} "
            f"{'step med':>9s} {'p99':>8s} {'it med':>6s} {'it max':>6s} {'corr':>5s} "
            f"{'rec':>4s}")  # fmt: skip
     print(hdr)
     print("-" * len(hdr))
     for row in table:
         name, ax, m, p, mx, sm, sp, im, ix, c, rc = row
-        print(f"{name:44s} {ax:5s} {m:9.1f} {p:8.1f} {mx:8.1f} {sm:9.1f} {sp:8.1f} "
+        print(f"{name:62s} {ax:5s} {m:9.1f} {p:8.1f} {mx:8.1f} {sm:9.1f} {sp:8.1f} "
               f"{im:6.0f} {ix:6.0f} {c!s:>5s} {rc!s:>4s}")  # fmt: skip
-    print("(times in microseconds; 'solve' = solver call only, 'step' = whole AxisMPC.step)")
+    print("(times in microseconds; 'solve' = solver call only, 'step' = whole AxisMPC.step;")
+    print(" p99/max on a shared machine are dominated by descheduling: compare within a run)")
+    results["meta"]["load_average_end"] = os.getloadavg()[0]
     out = RESULTS / "bench_mpc.json"
     atomic_write_json(out, results)
     print(f"wrote {out}")
