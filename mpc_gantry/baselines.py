@@ -360,7 +360,8 @@ class DecouplingControl:
     2. feedforward by model inversion, G(40)-(42): ``F_eta1 = Mt a + c1 v``,
        ``F_eta2 = c12 v`` (zero rotation reference; ``c12`` only with ``full_modal_damping``),
        ``F_x = Me a_x + bx v_x``;
-    3. PID feedback on the errors of ``eta = (y_N - phi12 theta, theta)`` and ``x_m``;
+    3. PID feedback on the errors of ``eta = (y_N - phi12 theta, theta)`` and ``x_m``, with the
+       independent cascade's gains per unit modal mass (:meth:`DecouplingTuning.pid_gains`);
     4. back to generalised forces ``(f_yN, f_theta) = Phi^-T F_eta`` and to the drives through
        ``P^-1``, G(43): ``F_1 = f_yN/2 - f_theta/(2L)``, ``F_2 = f_yN/2 + f_theta/(2L)``;
     5. anticipation, G(24): ``f_theta += Me d a_x^d``. In Yuan's coordinates the head
@@ -402,8 +403,8 @@ class DecouplingControl:
         phi12 = mt["phi12"]
         # feedforward (model inversion)
         F_x_ff = cp.Me * a_r[0] + cp.bx * v_r[0]
-        F1_ff = mt["m1"] * a_r[1] + mt["c1"] * v_r[1]
-        F2_ff = mt["c12"] * v_r[1] if t.full_modal_damping else 0.0
+        F_eta1_ff = mt["m1"] * a_r[1] + mt["c1"] * v_r[1]
+        F_eta2_ff = mt["c12"] * v_r[1] if t.full_modal_damping else 0.0
         # feedback on the decoupled errors
         eta1 = fb.y_N - phi12 * fb.theta
         eta1_dot = fb.y_dot_N - phi12 * fb.theta_dot
@@ -413,8 +414,8 @@ class DecouplingControl:
         fb_force = np.array([kp * e[i] + ki * self.integ[i] + kd * e_dot[i]
                              for i, (kp, ki, kd) in enumerate(gains)])
         self.integ = self.integ + self.Ts * e
-        F_eta1 = F1_ff + fb_force[1]
-        F_eta2 = F2_ff + fb_force[2]
+        F_eta1 = F_eta1_ff + fb_force[1]
+        F_eta2 = F_eta2_ff + fb_force[2]
         # Phi^-T: generalised forces on (y_N, theta)
         f_yN = F_eta1
         f_th = F_eta2 - phi12 * F_eta1
