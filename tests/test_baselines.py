@@ -432,3 +432,26 @@ def test_an_overtuned_velocity_loop_is_caught():
     tuning = B.IndependentTuning(150.0, 150.0, 37.5, 37.5, 40.0, 40.0)
     rho = _loop_matrices(B.IndependentAxisControl(tuning), m, 0.0)
     assert rho(3.0) > 1.0
+
+
+def test_anticipation_is_what_synchronises_the_diagonal():
+    """G sec. 3.2: the payload's reaction is compensated by anticipation. Without G(24) the
+    diagonal's sync error returns to the independent level; with the head held (point-to-point)
+    the anticipation term is zero and the runs are identical."""
+    import dataclasses
+
+    for scenario in ("garcia_diagonal", "garcia_point_to_point"):
+        sc = load_scenario(scenario)
+        m = load_machine(sc.machine)
+        off = dataclasses.replace(B.DecouplingTuning.for_machine(m), anticipation=False)
+        traj = _padded(sc)
+        without = simulate(build_plant(sc, m), B.DecouplingControl(off), traj, m)
+        with_, _, _ = _run(scenario, "decoupling")
+        ind, _, _ = _run(scenario, "independent")
+        s_off, s_on, s_ind = (_sync_um(r, m) for r in (without, with_, ind))
+        print(f"\n{scenario}: sync without anticipation {s_off:.2f} um, with {s_on:.3f} um, "
+              f"independent {s_ind:.2f} um")
+        if scenario == "garcia_diagonal":
+            assert s_off > 10 * s_on and s_off > 0.5 * s_ind
+        else:
+            np.testing.assert_array_equal(without.q, with_.q)
