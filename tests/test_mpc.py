@@ -40,8 +40,8 @@ from mpc_gantry.safety import MixedConstraints
 TS = 1e-3
 
 # Weights in scaled units: "tracking" keeps the error at a few um, far inside the set; "boundary"
-# (the ratio Q/R of Y section V in um and A) lets the error drift to the facets, where the
-# constraints and the safety filter do the work.
+# (Q/R of the order of Y section V's, 1e5 1/m^2 and 0.02 1/A^2 = 1e-7 1/um^2 and 0.02) lets the
+# error drift to the facets, where the constraints and the safety filter do the work.
 REGIMES = {"tracking": dict(Q=1.0, R=0.1), "boundary": dict(Q=1e-6, R=1.0)}
 
 
@@ -564,6 +564,18 @@ def test_later_rows_options_change_only_the_soft_part(head):
         res[rows] = _closed_loop(head, mpc, a, steps, seed=23)
         assert res[rows]["left"] == 0 and res[rows]["recovery"] == 0
     assert res["all"]["corrected"] < res["none"]["corrected"]
+
+
+def test_qp_backoff_reduces_corrections_without_loosening_the_check(head):
+    N = 10
+    steps = 400
+    a = reference_accel(steps + N, 5.0, 500.0, 1.5)[:, None]
+    res = {}
+    for bo in (0.0, 1e-2):
+        mpc = head.mpc(N=N, qp_backoff=bo, **REGIMES["boundary"])
+        res[bo] = _closed_loop(head, mpc, a, steps, seed=25)  # asserts the exact check each step
+        assert res[bo]["left"] == 0 and res[bo]["recovery"] == 0
+    assert res[1e-2]["corrected"] < res[0.0]["corrected"]
 
 
 # ---------------------------------------------------------------------------------------------
