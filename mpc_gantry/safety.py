@@ -51,6 +51,7 @@ __all__ = [
     "Step1Rows",
     "build_step1_rows",
     "clip_polygon",
+    "project_onto_halfplanes_2d",
     "project_onto_polygon",
     "support_function",
 ]
@@ -388,6 +389,66 @@ def project_onto_polygon(p: NDArray, V: NDArray) -> NDArray:
     return Q[int(np.argmin(dist))].copy()
 
 
+def project_onto_halfplanes_2d(
+    p: NDArray, D: NDArray, r: NDArray, tol: float | None = None, zero: float = 1e-12
+) -> NDArray | None:
+    """Euclidean projection of ``p`` onto ``{u in R^2 : D u <= r}`` by enumeration, no iterations.
+
+    The projection onto a polygon lies either on one edge (only that row active: the projection of
+    ``p`` onto the row's line) or at a vertex (two rows active: their intersection). Every such
+    candidate that satisfies all rows (within ``tol``) is at least as far from ``p`` as the
+    projection, and the projection is among them; so the nearest feasible candidate is the
+    projection. Vectorised over the rows and the row pairs.
+
+    Parameters
+    ----------
+    p : ndarray, shape (2,)
+        The point (input units).
+    D : ndarray, shape (k, 2)
+        Row normals (any scaling).
+    r : ndarray, shape (k,)
+        Right-hand sides.
+    tol : float, optional
+        Feasibility tolerance for the candidates (row units). Default ``1e-12 (1 + max |r|)``:
+        a computed vertex lies on its two lines only up to rounding, and a zero tolerance would
+        discard it.
+    zero : float
+        Rows with ``||D_i|| <= zero`` are input-independent: they only decide emptiness.
+
+    Returns
+    -------
+    ndarray, shape (2,), or None
+        The projection (``p`` itself if feasible); None if no candidate is feasible (empty set).
+    """
+    if tol is None:
+        tol = 1e-12 * (1.0 + float(np.max(np.abs(r))))
+    nrm = np.sqrt(np.einsum("ij,ij->i", D, D))
+    const = nrm <= zero
+    if np.any(r[const] < -tol):
+        return None
+    if np.all(D @ p <= r + tol):
+        return np.array(p, dtype=float)
+    Dl, rl, nl = D[~const], r[~const], nrm[~const]
+    # Edge candidates: p moved onto each violated row's line.
+    viol = Dl @ p - rl
+    cand = [p[None, :] - (viol / nl**2)[:, None] * Dl]
+    # Vertex candidates: intersections of every pair of non-parallel lines.
+    i, j = np.triu_indices(Dl.shape[0], k=1)
+    det = Dl[i, 0] * Dl[j, 1] - Dl[i, 1] * Dl[j, 0]
+    ok = np.abs(det) > 1e-14 * nl[i] * nl[j]
+    i, j, det = i[ok], j[ok], det[ok]
+    vx = (rl[i] * Dl[j, 1] - rl[j] * Dl[i, 1]) / det
+    vy = (Dl[i, 0] * rl[j] - Dl[j, 0] * rl[i]) / det
+    cand.append(np.column_stack([vx, vy]))
+    C = np.vstack(cand)
+    feas = np.all(C @ D.T <= r[None, :] + tol, axis=1)
+    if not np.any(feas):
+        return None
+    C = C[feas]
+    d2 = np.einsum("ij,ij->i", C - p, C - p)
+    return C[int(np.argmin(d2))].copy()
+
+
 @dataclass(frozen=True)
 class FilterResult:
     """Outcome of the safety filter for one step.
@@ -551,6 +612,15 @@ class SafetyFilter:
     def _project_r(self, u_ref: NDArray, r: NDArray) -> NDArray | None:
         if not np.all(np.isfinite(u_ref)):
             u_ref = np.zeros(self.rows.m)
+        if self.rows.m == 2:
+            # Fast exact path (enumeration of edge and vertex candidates); the polygon clipping
+            # below is the fallback for degenerate cases.
+            for shrink in (self.proj_margin, 0.0):
+                u = project_onto_halfplanes_2d(
+                    u_ref, self.rows.D_u, r - shrink, tol=0.25 * self.proj_margin, zero=self._zero
+                )
+                if u is not None and self._passes_r(u, r):
+                    return u
         for shrink in (self.proj_margin, 0.0):
             S = self._safe_set_from_rhs(r - shrink)
             if S.shape[0] == 0:

@@ -23,6 +23,8 @@ from mpc_gantry.safety import (
     Step1Rows,
     build_step1_rows,
     clip_polygon,
+    project_onto_halfplanes_2d,
+    project_onto_polygon,
     support_function,
 )
 
@@ -264,6 +266,27 @@ def test_polygon_projection_is_nearest_point():
         checked += 1
         corrected += res.corrected
     assert checked > 100 and corrected > 30
+
+
+def test_enumeration_projection_equals_polygon_projection():
+    rng = np.random.default_rng(7)
+    checked = 0
+    for _ in range(300):
+        rows = _random_rows(rng, 2, int(rng.integers(2, 12)))
+        D, r = rows.D_u, rows.d0
+        p = rng.uniform(-14, 14, size=2)
+        f = SafetyFilter(rows)
+        V = f.safe_set(Z0, A0)
+        u = project_onto_halfplanes_2d(p, D, r)
+        if V.shape[0] == 0:
+            assert u is None
+            continue
+        assert u is not None
+        inside = np.all(D @ p <= r)
+        ref = p if inside else project_onto_polygon(p, V)
+        np.testing.assert_allclose(u, ref, atol=1e-9)
+        checked += 1
+    assert checked > 100
 
 
 def test_recovery_two_inputs_minimises_max_violation():
