@@ -163,7 +163,10 @@ def head_problem(
     v_cap = (v_max + 0.5) / MM_S
     S_A, S_b = _box_rows([0, 1], [alloc.eps_x_set / UM, v_cap], 3)
     C_A, C_b = _box_rows([2], [v_max / MM_S], 3)
-    K, K_a = tracking_gain(model, 1, 2, np.diag([1.0, 1e-2]), np.array([[1.0]]))
+    # Weights relative to the input limit (Bryson's rule), so that amperes and newtons machines
+    # get the same closed-loop speed: 1 um of error weighs like 1/10 of the input range.
+    r = (10.0 / cp.ix_max) ** 2
+    K, K_a = tracking_gain(model, 1, 2, np.diag([1.0, 1e-2]), np.array([[r]]))
     return AxisProblem(
         axis="x",
         models=(model,),
@@ -302,9 +305,8 @@ def beam_problem(
     S_b = np.concatenate([rhs, Sb_b])
     C_A, C_b = _box_rows([4], [v_max / MM_S], 5)
     centre = bank.beams[len(bank.beams) // 2]
-    K, K_a = tracking_gain(
-        centre, 2, 4, np.diag([1.0, 1.0, 1e-2, 1e-2]), np.diag([1.0, 1.0]) * 1.0
-    )
+    r = (10.0 / cp.iy_max) ** 2
+    K, K_a = tracking_gain(centre, 2, 4, np.diag([1.0, 1.0, 1e-2, 1e-2]), np.eye(2) * r)
     return AxisProblem(
         axis="y",
         models=tuple(bank.beams),
