@@ -47,6 +47,7 @@ __all__ = [
     "KIND_INPUT",
     "FilterResult",
     "MixedConstraints",
+    "Projector2D",
     "SafetyFilter",
     "Step1Rows",
     "build_step1_rows",
@@ -389,64 +390,93 @@ def project_onto_polygon(p: NDArray, V: NDArray) -> NDArray:
     return Q[int(np.argmin(dist))].copy()
 
 
+class Projector2D:
+    """Euclidean projection onto ``{u in R^2 : D u <= r}`` for fixed ``D`` and changing ``r``.
+
+    The projection onto a polygon lies either on one edge (one active row, violated at ``p``: the
+    projection of ``p`` onto that row's line) or at a vertex (two active rows: their intersection).
+    Every such candidate that satisfies all rows is at least as far from ``p`` as the projection,
+    and the projection is among them; so the nearest feasible candidate is the projection. The
+    row pairs and their determinants depend on ``D`` only and are computed once; each call is a
+    few vectorised operations, with no iterations.
+
+    Parameters
+    ----------
+    D : ndarray, shape (k, 2)
+        Row normals (any scaling).
+    zero : float
+        Rows with ``||D_i|| <= zero`` are input-independent: they only decide emptiness.
+    """
+
+    def __init__(self, D: NDArray, zero: float = 1e-12):
+        D = np.asarray(D, dtype=float)
+        self.D = D
+        nrm = np.sqrt(np.einsum("ij,ij->i", D, D))
+        self.const = nrm <= zero
+        self.lines = np.flatnonzero(~self.const)
+        Dl = D[self.lines]
+        self.Dl = Dl
+        self.nl2 = nrm[self.lines] ** 2
+        i, j = np.triu_indices(Dl.shape[0], k=1)
+        det = Dl[i, 0] * Dl[j, 1] - Dl[i, 1] * Dl[j, 0]
+        ok = np.abs(det) > 1e-14 * np.sqrt(self.nl2[i] * self.nl2[j])
+        self.pi, self.pj = i[ok], j[ok]
+        self.det = det[ok]
+        self.DT = D.T.copy()
+
+    def project(self, p: NDArray, r: NDArray, tol: float | None = None) -> NDArray | None:
+        """Projection of ``p`` for right-hand side ``r`` (``p`` itself if feasible), or None
+        if no candidate satisfies all rows within ``tol`` (the set is empty).
+
+        ``tol`` defaults to ``1e-12 (1 + max |r|)``: a computed vertex lies on its two lines only
+        up to rounding, and a zero tolerance would discard it.
+        """
+        if tol is None:
+            tol = 1e-12 * (1.0 + float(np.max(np.abs(r))))
+        if np.any(r[self.const] < -tol):
+            return None
+        if np.all(self.D @ p <= r + tol):
+            return np.array(p, dtype=float)
+        Dl, pi, pj = self.Dl, self.pi, self.pj
+        rl = r[self.lines]
+        viol = Dl @ p - rl
+        v = viol > 0
+        edges = p[None, :] - (viol[v] / self.nl2[v])[:, None] * Dl[v]
+        vx = (rl[pi] * Dl[pj, 1] - rl[pj] * Dl[pi, 1]) / self.det
+        vy = (Dl[pi, 0] * rl[pj] - Dl[pj, 0] * rl[pi]) / self.det
+        C = np.vstack([edges, np.column_stack([vx, vy])])
+        feas = np.all(C @ self.DT <= r[None, :] + tol, axis=1)
+        if not np.any(feas):
+            return None
+        C = C[feas]
+        d2 = np.einsum("ij,ij->i", C - p, C - p)
+        return C[int(np.argmin(d2))].copy()
+
+
 def project_onto_halfplanes_2d(
     p: NDArray, D: NDArray, r: NDArray, tol: float | None = None, zero: float = 1e-12
 ) -> NDArray | None:
-    """Euclidean projection of ``p`` onto ``{u in R^2 : D u <= r}`` by enumeration, no iterations.
-
-    The projection onto a polygon lies either on one edge (only that row active: the projection of
-    ``p`` onto the row's line) or at a vertex (two rows active: their intersection). Every such
-    candidate that satisfies all rows (within ``tol``) is at least as far from ``p`` as the
-    projection, and the projection is among them; so the nearest feasible candidate is the
-    projection. Vectorised over the rows and the row pairs.
+    """Euclidean projection of ``p`` onto ``{u in R^2 : D u <= r}`` (see :class:`Projector2D`).
 
     Parameters
     ----------
     p : ndarray, shape (2,)
         The point (input units).
     D : ndarray, shape (k, 2)
-        Row normals (any scaling).
+        Row normals.
     r : ndarray, shape (k,)
         Right-hand sides.
     tol : float, optional
-        Feasibility tolerance for the candidates (row units). Default ``1e-12 (1 + max |r|)``:
-        a computed vertex lies on its two lines only up to rounding, and a zero tolerance would
-        discard it.
+        Feasibility tolerance for the candidates (row units).
     zero : float
-        Rows with ``||D_i|| <= zero`` are input-independent: they only decide emptiness.
+        Norm below which a row counts as input-independent.
 
     Returns
     -------
     ndarray, shape (2,), or None
-        The projection (``p`` itself if feasible); None if no candidate is feasible (empty set).
+        The projection, or None if the set is empty.
     """
-    if tol is None:
-        tol = 1e-12 * (1.0 + float(np.max(np.abs(r))))
-    nrm = np.sqrt(np.einsum("ij,ij->i", D, D))
-    const = nrm <= zero
-    if np.any(r[const] < -tol):
-        return None
-    if np.all(D @ p <= r + tol):
-        return np.array(p, dtype=float)
-    Dl, rl, nl = D[~const], r[~const], nrm[~const]
-    # Edge candidates: p moved onto each violated row's line.
-    viol = Dl @ p - rl
-    cand = [p[None, :] - (viol / nl**2)[:, None] * Dl]
-    # Vertex candidates: intersections of every pair of non-parallel lines.
-    i, j = np.triu_indices(Dl.shape[0], k=1)
-    det = Dl[i, 0] * Dl[j, 1] - Dl[i, 1] * Dl[j, 0]
-    ok = np.abs(det) > 1e-14 * nl[i] * nl[j]
-    i, j, det = i[ok], j[ok], det[ok]
-    vx = (rl[i] * Dl[j, 1] - rl[j] * Dl[i, 1]) / det
-    vy = (Dl[i, 0] * rl[j] - Dl[j, 0] * rl[i]) / det
-    cand.append(np.column_stack([vx, vy]))
-    C = np.vstack(cand)
-    feas = np.all(C @ D.T <= r[None, :] + tol, axis=1)
-    if not np.any(feas):
-        return None
-    C = C[feas]
-    d2 = np.einsum("ij,ij->i", C - p, C - p)
-    return C[int(np.argmin(d2))].copy()
+    return Projector2D(D, zero).project(np.asarray(p, dtype=float), np.asarray(r, float), tol)
 
 
 @dataclass(frozen=True)
@@ -507,6 +537,7 @@ class SafetyFilter:
         self.proj_margin = float(proj_margin)
         self._zero = _REL_ZERO * max(1.0, float(np.max(np.abs(rows.D_u))))
         self._violable = rows.kind != KIND_INPUT
+        self._proj2d = Projector2D(rows.D_u, self._zero) if rows.m == 2 else None
         U = rows.kind == KIND_INPUT
         m = rows.m
         # Bounding box of U (needed to start the polygon clipping and the 1-D recovery search).
@@ -616,9 +647,7 @@ class SafetyFilter:
             # Fast exact path (enumeration of edge and vertex candidates); the polygon clipping
             # below is the fallback for degenerate cases.
             for shrink in (self.proj_margin, 0.0):
-                u = project_onto_halfplanes_2d(
-                    u_ref, self.rows.D_u, r - shrink, tol=0.25 * self.proj_margin, zero=self._zero
-                )
+                u = self._proj2d.project(u_ref, r - shrink, tol=0.25 * self.proj_margin)
                 if u is not None and self._passes_r(u, r):
                     return u
         for shrink in (self.proj_margin, 0.0):
