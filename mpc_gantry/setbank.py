@@ -71,6 +71,7 @@ class AxisProblem:
     K: np.ndarray
     K_a: np.ndarray
     info: dict = field(default_factory=dict)
+    gain_design: tuple = ()
 
 
 def _box_rows(idx: list[int], half: list[float], n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -179,6 +180,7 @@ def head_problem(
         K=K,
         K_a=K_a,
         info={"w_head_m_s2": w_head, "a_max": a_max, "v_max": v_max},
+        gain_design=(0, 1, 2, np.diag([1.0, 1e-2]), np.array([[r]])),
     )
 
 
@@ -318,6 +320,9 @@ def beam_problem(
         C_b=C_b,
         K=K,
         K_a=K_a,
+        gain_design=(
+            len(bank.beams) // 2, 2, 4, np.diag([1.0, 1.0, 1e-2, 1e-2]), np.eye(2) * r
+        ),
         info={
             "w_box_N_Nm": w_box.tolist(),
             "f_bar_N": f_bar,
@@ -462,7 +467,19 @@ def compute_axis(problem: AxisProblem, algorithm: str, grow_iterations: int) -> 
 def _compute_once(problem: AxisProblem, systems: list, S, C, algorithm: str, grow_iterations: int):
     from invariant_sets.rci import grow_rci, max_rci, rpi_inner
 
-    seed = rpi_inner(systems, S, C, K=problem.K, K_a=problem.K_a)
+    # The feedback is only a witness for the inner set: if the nominal LQR is too aggressive for
+    # the input limits (or too soft for the disturbance), try softer and stiffer weightings.
+    seed = None
+    if problem.gain_design:
+        mi, vi, ri, Q, R = problem.gain_design
+        for scale in (1.0, 10.0, 100.0, 1000.0, 0.1):
+            K, K_a = tracking_gain(problem.models[mi], vi, ri, Q, R * scale)
+            seed = rpi_inner(systems, S, C, K=K, K_a=K_a)
+            if seed.status == "converged":
+                seed.info["R_scale"] = scale
+                break
+    else:
+        seed = rpi_inner(systems, S, C, K=problem.K, K_a=problem.K_a)
     res = seed
     if seed.status != "converged" and algorithm != "max":
         raise NotCertifiableError(
