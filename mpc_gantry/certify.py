@@ -307,8 +307,19 @@ def certify(
     traj = build_trajectory(sc)
     timings["trajectory"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    pair, origin = get_pair(sc, machine, cache_dir, progress=lambda m: say(m, 0, 0),
-                            rebuild=rebuild)
+    try:
+        pair, origin = get_pair(sc, machine, cache_dir, progress=lambda m: say(m, 0, 0),
+                                rebuild=rebuild)
+    except NotCertifiableError as exc:
+        say("searching the smallest certifiable tolerance", 0, 0)
+        try:
+            best = smallest_tolerance(sc, rel_tol=0.1)["eps_c_m"]
+        except NotCertifiableError:
+            best = None
+        raise NotCertifiableError(
+            f"{sc.name}: eps_c = {sc.tolerance.eps_c * 1e3:.4g} mm is not certifiable ({exc})",
+            smallest_certifiable=best,
+        ) from None
     timings["sets"] = time.perf_counter() - t0
     bound, kind = contour_bound_for_path(pair.bounds, traj.path)
     t0 = time.perf_counter()
@@ -370,9 +381,10 @@ def smallest_tolerance(
     say = progress or (lambda msg: None)
     ex0, ey0 = sc.tolerance.eps_x, sc.tolerance.eps_y
 
-    def trial(s: float):
+    def trial(s: float, verify_sets: bool = False):
         try:
-            return compute_pair(sc, machine, eps_x=ex0 * s, eps_y=ey0 * s)
+            return compute_pair(sc, machine, eps_x=ex0 * s, eps_y=ey0 * s,
+                                verify_sets=verify_sets)
         except NotCertifiableError:
             return None
 
@@ -389,7 +401,6 @@ def smallest_tolerance(
     while trial(lo) is not None and lo > 1e-4:
         hi, lo = lo, lo / 2.0
         n += 1
-    pair_hi = trial(hi)
     while (hi - lo) / hi > rel_tol:
         mid = math.sqrt(lo * hi)
         say(f"trial scale {mid:.4g}")
@@ -398,7 +409,15 @@ def smallest_tolerance(
         if p is None:
             lo = mid
         else:
-            hi, pair_hi = mid, p
+            hi = mid
+    # the trials are existence checks; the answer is verified (and moved up until it verifies)
+    pair_hi = trial(hi, verify_sets=True)
+    while pair_hi is None and hi < 1e3:
+        hi *= 1.0 + rel_tol
+        pair_hi = trial(hi, verify_sets=True)
+        n += 1
+    if pair_hi is None:
+        raise NotCertifiableError(f"{sc.name}: the tolerance search found no verified set pair")
     return {
         "scenario": sc.name,
         "eps_c_m": (ex0 + ey0) * hi,

@@ -398,7 +398,9 @@ def set_extent(A: np.ndarray, b: np.ndarray, C_A: np.ndarray, C_b: np.ndarray, c
     return max(_lp_max(c, AA, bb), _lp_max(-c, AA, bb))
 
 
-def compute_axis(problem: AxisProblem, algorithm: str, grow_iterations: int) -> AxisSet:
+def compute_axis(
+    problem: AxisProblem, algorithm: str, grow_iterations: int, verify_set: bool = True
+) -> AxisSet:
     """Compute and independently verify one axis' set.
 
     Parameters
@@ -431,6 +433,10 @@ def compute_axis(problem: AxisProblem, algorithm: str, grow_iterations: int) -> 
                             grow_iterations)
         P = res.P.minimal(C)
         A, b = np.array(P.A), np.array(P.b)
+        if not verify_set:
+            # existence trials of the tolerance search only: nothing unverified is ever stored
+            ver = {"passed": True, "worst_margin": float("nan"), "message": "not verified"}
+            break
         ver = verify(problem, A, b)
         if ver["passed"] or len(active) == n_mod:
             break
@@ -570,7 +576,9 @@ def design_key(scenario, machine) -> str:
     return hashlib.sha256(blob).hexdigest()
 
 
-def compute_pair(scenario, machine, eps_x=None, eps_y=None, progress=None) -> SetPair:
+def compute_pair(
+    scenario, machine, eps_x=None, eps_y=None, progress=None, verify_sets: bool = True
+) -> SetPair:
     """Compute, verify and cross-check the head and beam sets of a scenario.
 
     Parameters
@@ -603,7 +611,7 @@ def compute_pair(scenario, machine, eps_x=None, eps_y=None, progress=None) -> Se
     w_head = st.w_contract + st.head_margin + cp.coulomb_x / cp.Me
     say("head-axis set")
     head = compute_axis(head_problem(cp, bank.head, alloc, v_x, a_x, w_head), st.algorithm,
-                        st.grow_iterations)
+                        st.grow_iterations, verify_sets)
     v_head_max = head.extents["x_dot_m"] * MM_S
     f_bar = cp.kx * cp.ix_max + cp.bx * v_head_max
     say(f"beam-axes set ({grid.count} segment models)")
@@ -611,6 +619,7 @@ def compute_pair(scenario, machine, eps_x=None, eps_y=None, progress=None) -> Se
         beam_problem(cp, bank, alloc, v_y, a_y, f_bar, st.w_contract, st.beam_margin),
         st.algorithm,
         st.grow_iterations,
+        verify_sets,
     )
     consistency = check_consistency(cp, grid, head, beam, st)
     if not consistency.ok:
