@@ -1,13 +1,31 @@
-"""Small LP helpers on top of :func:`scipy.optimize.linprog` (HiGHS) used by the algorithms."""
+"""Small LP helper for the algorithms: HiGHS through ``highspy`` (one reused solver object).
+
+The algorithms solve many thousands of tiny LPs, for which the Python overhead of
+:func:`scipy.optimize.linprog` (about 10x the solve time) dominates; the HiGHS bindings are called
+directly instead, with :func:`scipy.optimize.linprog` (also HiGHS) as the fallback whenever the
+direct call does not return a clear status. The independent verifier (:mod:`.verify`) does not use
+this module.
+"""
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import linprog
 
 from .tolerances import HIGHS_OPTIONS
+
+try:  # pragma: no cover - import guard
+    import highspy
+
+    _HighsClass = getattr(highspy, "_Highs", None) or highspy.Highs
+    _INF = highspy.kHighsInf
+except ImportError:  # pragma: no cover
+    highspy = None
+
+_local = threading.local()
 
 
 @dataclass(frozen=True)
@@ -19,6 +37,62 @@ class LPResult:
     value: float
 
 
+def _solver():
+    h = getattr(_local, "h", None)
+    if h is None:
+        h = _HighsClass()
+        h.setOptionValue("output_flag", False)
+        for k, v in HIGHS_OPTIONS.items():
+            h.setOptionValue(k, v)
+        _local.h = h
+    return h
+
+
+def _bounds_arrays(bounds, n: int) -> tuple[np.ndarray, np.ndarray]:
+    if bounds is None:
+        bounds = (None, None)
+    if isinstance(bounds, tuple) and len(bounds) == 2 and not isinstance(bounds[0], tuple):
+        bounds = [bounds] * n
+    lo = np.array([-_INF if b[0] is None else float(b[0]) for b in bounds])
+    hi = np.array([_INF if b[1] is None else float(b[1]) for b in bounds])
+    return lo, hi
+
+
+def _solve_highspy(c, A_ub, b_ub, bounds, sign) -> LPResult | None:
+    n = c.size
+    h = _solver()
+    lp = highspy.HighsLp()
+    lp.num_col_ = n
+    lo, hi = _bounds_arrays(bounds, n)
+    lp.col_cost_ = sign * c
+    lp.col_lower_ = lo
+    lp.col_upper_ = hi
+    if A_ub is None:
+        A_ub = np.zeros((0, n))
+        b_ub = np.zeros(0)
+    k = A_ub.shape[0]
+    lp.num_row_ = k
+    lp.row_lower_ = np.full(k, -_INF)
+    lp.row_upper_ = np.asarray(b_ub, dtype=float)
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_ = np.arange(n + 1, dtype=np.int32) * k
+    lp.a_matrix_.index_ = np.tile(np.arange(k, dtype=np.int32), n)
+    lp.a_matrix_.value_ = np.ascontiguousarray(A_ub.T).ravel()
+    h.clearModel()
+    h.passModel(lp)
+    h.run()
+    st = h.getModelStatus()
+    MS = highspy.HighsModelStatus
+    if st == MS.kOptimal:
+        x = np.array(h.getSolution().col_value)
+        return LPResult("optimal", x, float(c @ x))
+    if st == MS.kInfeasible:
+        return LPResult("infeasible", None, np.nan)
+    if st == MS.kUnbounded:
+        return LPResult("unbounded", None, np.inf if sign < 0 else -np.inf)
+    return None
+
+
 def solve_lp(
     c: np.ndarray,
     A_ub: np.ndarray | None,
@@ -27,12 +101,16 @@ def solve_lp(
     maximize: bool = False,
 ) -> LPResult:
     """Solve ``min c @ x`` (or max) subject to ``A_ub x <= b_ub`` with free variables by default."""
-    c = np.asarray(c, dtype=float)
+    c = np.asarray(c, dtype=float).ravel()
     sign = -1.0 if maximize else 1.0
-    if bounds is None:
-        bounds = (None, None)
     if A_ub is not None and A_ub.shape[0] == 0:
         A_ub, b_ub = None, None
+    if highspy is not None:
+        res = _solve_highspy(c, A_ub, b_ub, bounds, sign)
+        if res is not None:
+            return res
+    if bounds is None:
+        bounds = (None, None)
     res = linprog(
         sign * c, A_ub=A_ub, b_ub=b_ub, bounds=bounds, method="highs", options=HIGHS_OPTIONS
     )

@@ -46,20 +46,23 @@ def _normalise(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, bo
     return A, b, infeasible
 
 
-def _dedupe(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Merge rows with (numerically) equal normals, keeping the smallest right-hand side."""
+def _dedupe_idx(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Indices of one row per group of (numerically) equal normals: the smallest b."""
     if A.shape[0] <= 1:
-        return A, b
+        return np.arange(A.shape[0])
     key = np.round(A, 11)
     _, inverse = np.unique(key, axis=0, return_inverse=True)
     inverse = inverse.ravel()
-    n_groups = int(inverse.max()) + 1
-    best_b = np.full(n_groups, np.inf)
-    np.minimum.at(best_b, inverse, b)
-    first = np.full(n_groups, -1)
-    for i in range(A.shape[0] - 1, -1, -1):
-        first[inverse[i]] = i
-    return A[first], best_b
+    order = np.lexsort((b, inverse))
+    first = np.ones(order.size, dtype=bool)
+    first[1:] = inverse[order[1:]] != inverse[order[:-1]]
+    return np.sort(order[first])
+
+
+def _dedupe(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Merge rows with (numerically) equal normals, keeping the smallest right-hand side."""
+    idx = _dedupe_idx(A, b)
+    return A[idx], b[idx]
 
 
 class Polytope:
@@ -148,9 +151,23 @@ class Polytope:
 
     @classmethod
     def from_vertices(cls, V: np.ndarray) -> Polytope:
-        """Convex hull of the rows of ``V`` (cddlib V->H conversion)."""
+        """Convex hull of the rows of ``V``.
+
+        Full-dimensional point sets go through qhull (robust in floating point; coplanar
+        triangle facets are merged by redundancy removal), others through cddlib's V->H.
+        """
+        from scipy.spatial import ConvexHull, QhullError
+
         V = _as_matrix(V, "V")
         n = V.shape[1]
+        if n == 1:
+            return cls.from_box([V.min()], [V.max()])
+        try:
+            hull = ConvexHull(V)
+            eq = hull.equations  # normal @ x + offset <= 0
+            return cls(eq[:, :n], -eq[:, n], n=n).minimal()
+        except (QhullError, ValueError):
+            pass
         mat = cdd.matrix_from_array(
             np.hstack([np.ones((V.shape[0], 1)), V]), rep_type=cdd.RepType.GENERATOR
         )
@@ -444,9 +461,12 @@ class Polytope:
         nk = len(keep)
         if method == "vertex":
             return _project_vertex(Polytope(A, b, n=self._n), nk)
+        # ancestors (original rows each row is a combination of) for Chernikov's rule: after
+        # k eliminations a row built from more than k + 1 original rows is redundant
+        anc = np.eye(A.shape[0], dtype=bool)
         for step in range(len(elim)):
             col = A.shape[1] - 1
-            cand = _fm_candidates(A, b, col, cap=fm_cap)
+            cand = _fm_candidates(A, b, anc, col, step + 1, cap=fm_cap)
             if cand is None:
                 if method == "fm":
                     raise ValueError(
@@ -454,11 +474,14 @@ class Polytope:
                         "allowed: 'auto' or 'vertex' for this projection"
                     )
                 return _project_vertex(Polytope(A, b, n=A.shape[1]), nk)
-            A, b = cand
-            A, b, infeasible = _normalise(A, b)
-            if infeasible:
+            A, b, anc = cand
+            norms = np.linalg.norm(A, axis=1)
+            zero = norms <= ZERO_ROW_TOL
+            if np.any(b[zero] < -FEAS_TOL):
                 return Polytope(np.zeros((1, nk)), np.array([-1.0]), n=nk)
-            A, b = _dedupe(A, b)
+            A, b, anc = A[~zero] / norms[~zero, None], b[~zero] / norms[~zero], anc[~zero]
+            idx = _dedupe_idx(A, b)
+            A, b, anc = A[idx], b[idx], anc[idx]
             ctx_A = np.zeros((0, A.shape[1]))
             ctx_b = np.zeros(0)
             if context is not None:
@@ -468,8 +491,7 @@ class Polytope:
                 kept = _irredundant_rows(A, b, ctx_A, ctx_b)
                 if kept is None:
                     return Polytope(np.zeros((1, nk)), np.array([-1.0]), n=nk)
-                A, b = A[kept], b[kept]
-            del step
+                A, b, anc = A[kept], b[kept], anc[kept]
         return Polytope(A.reshape(-1, nk), b, n=nk)
 
     # ------------------------------------------------------------------ vertices
@@ -543,80 +565,122 @@ def _irredundant_rows(
 ) -> np.ndarray | None:
     """Indices of rows of (A, b) not redundant on {A x <= b} ∩ {CA x <= Cb}; None when empty.
 
-    Cheap filters first (rows hit first by rays from an interior point are irredundant; rows
-    whose maximum over a bounding box is below b are redundant), then one LP per open row.
+    Clarkson's method: rows hit first by rays from an interior point are irredundant (set I);
+    every other row i is tested by one small LP over I ∪ {context} only. If row i can be
+    violated there, the ray from the interior point to the LP optimum shows the first row it
+    crosses, which is irredundant and joins I, and the test repeats. LPs stay of the size of the
+    result rather than of the candidate list.
     """
     k, n = A.shape
+    if k == 0:
+        return np.zeros(0, dtype=int)
     fullA = np.vstack([A, CA])
     fullb = np.concatenate([b, Cb])
     x0, r = _interior_point(fullA, fullb)
-    if x0 is None or r <= EMPTY_TOL:
-        if x0 is None:
+    if x0 is None:
+        return None
+    if r <= EMPTY_TOL:
+        if not _feasible(fullA, fullb):
             return None
-        if r <= 0 and not _feasible(fullA, fullb):
-            return None
+        return _irredundant_rows_plain(A, b, CA, Cb)
+    slack0 = b - A @ x0
     status = np.zeros(k, dtype=int)  # 0 unknown, 1 keep, -1 redundant
-    if x0 is not None and r > EMPTY_TOL:
-        rng = np.random.default_rng(12345)
-        n_dir = min(max(8 * n, 2 * k), 4000)
-        D = rng.standard_normal((n_dir, n))
-        AD = fullA @ D.T  # (rows, dirs)
-        slack = fullb - fullA @ x0
+
+    def first_hit(direction: np.ndarray) -> int | None:
+        # first row of A crossed along x0 + t d (context rows count as blockers)
+        ad = A @ direction
+        cd = CA @ direction if CA.shape[0] else np.zeros(0)
         with np.errstate(divide="ignore", invalid="ignore"):
-            t = np.where(AD > 1e-12, slack[:, None] / AD, np.inf)
-        hit = np.argmin(t, axis=0)
-        tmin = t[hit, np.arange(n_dir)]
-        if fullA.shape[0] >= 2:
-            t_sorted = np.partition(t, 1, axis=0)
-            unique = (t_sorted[1] - tmin) > 1e-9 * np.maximum(1.0, np.abs(tmin))
-        else:
-            unique = np.ones(n_dir, dtype=bool)
-        for j, ok, tm in zip(hit, unique, tmin, strict=True):
-            if ok and np.isfinite(tm) and j < k:
-                status[j] = 1
-    # Bounding box of the whole set (2n LPs) as a cheap sufficient redundancy test. It is the
-    # bounding box of the set *without* row i only if row i is strictly inactive at every one of
-    # the 2n optimal points (an LP optimum stays optimal when an inactive row is removed), so the
-    # test is applied to those rows only.
-    if k > 4 * n:
-        hi = np.empty(n)
-        lo = np.empty(n)
-        pts = []
-        bounded = True
-        for j in range(n):
-            e = np.zeros(n)
-            e[j] = 1.0
-            r1 = solve_lp(e, fullA, fullb, maximize=True)
-            r2 = solve_lp(e, fullA, fullb, maximize=False)
-            if r1.status != "optimal" or r2.status != "optimal":
-                bounded = False
-                break
-            hi[j], lo[j] = r1.value, r2.value
-            pts.extend([r1.x, r2.x])
-        if bounded:
-            X = np.array(pts)
-            scale = max(1.0, float(np.abs(X).max()))
-            inactive = np.all(b[:, None] - A @ X.T > 1e-7 * scale, axis=1)
-            hbox = np.where(A > 0, A * hi, A * lo).sum(axis=1)
-            status[(status == 0) & inactive & (hbox <= b + REDUNDANCY_TOL)] = -1
-    active = np.ones(k + CA.shape[0], dtype=bool)
-    active[:k][status == -1] = False
-    for i in np.flatnonzero(status == 0):
-        active[i] = False
-        Ai = fullA[active]
-        bi = fullb[active]
-        # bound the row itself slightly above b_i so that the LP stays bounded
-        Ai = np.vstack([Ai, A[i]])
-        bi = np.append(bi, b[i] + 1.0)
-        res = solve_lp(A[i], Ai, bi, maximize=True)
-        if res.status == "optimal" and res.value <= b[i] + REDUNDANCY_TOL:
-            status[i] = -1
-        elif res.status == "infeasible":
+            t = np.where(ad > 1e-12, slack0 / ad, np.inf)
+            tc = np.where(cd > 1e-12, (Cb - CA @ x0) / cd, np.inf) if cd.size else cd
+        j = int(np.argmin(t))
+        tj = t[j]
+        if not np.isfinite(tj) or (tc.size and tc.min() < tj):
             return None
-        else:
-            status[i] = 1
-            active[i] = True
+        others = np.delete(t, j)
+        if others.size and others.min() - tj <= 1e-9 * max(1.0, abs(tj)):
+            return None
+        return j
+
+    rng = np.random.default_rng(12345)
+    n_dir = min(max(8 * n, 2 * k), 4000)
+    D = rng.standard_normal((n_dir, n))
+    AD = A @ D.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(AD > 1e-12, slack0[:, None] / AD, np.inf)
+    if CA.shape[0]:
+        CD = CA @ D.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tc = np.where(CD > 1e-12, (Cb - CA @ x0)[:, None] / CD, np.inf).min(axis=0)
+    else:
+        tc = np.full(n_dir, np.inf)
+    hit = np.argmin(t, axis=0)
+    tmin = t[hit, np.arange(n_dir)]
+    if k >= 2:
+        second = np.partition(t, 1, axis=0)[1]
+    else:
+        second = np.full(n_dir, np.inf)
+    ok = np.isfinite(tmin) & (tmin < tc) & (second - tmin > 1e-9 * np.maximum(1.0, tmin))
+    status[np.unique(hit[ok])] = 1
+    for i in np.flatnonzero(status == 0):
+        if status[i] != 0:
+            continue  # became known as irredundant through a ray of an earlier test
+        for _ in range(k + 1):
+            I = np.flatnonzero(status == 1)
+            LA = np.vstack([A[I], CA, A[i]])
+            Lb = np.concatenate([b[I], Cb, [b[i] + 1.0]])
+            res = solve_lp(A[i], LA, Lb, maximize=True)
+            if res.status == "optimal" and res.value <= b[i] + REDUNDANCY_TOL:
+                status[i] = -1
+                break
+            if res.status != "optimal":
+                # numerically awkward: fall back to the plain test against every other row
+                mask = status != -1
+                mask[i] = False
+                res2 = solve_lp(
+                    A[i], np.vstack([A[mask], CA, A[i]]),
+                    np.concatenate([b[mask], Cb, [b[i] + 1.0]]), maximize=True,
+                )
+                status[i] = -1 if (
+                    res2.status == "optimal" and res2.value <= b[i] + REDUNDANCY_TOL
+                ) else 1
+                break
+            j = first_hit(res.x - x0)
+            if j is None or j == i or status[j] == 1:
+                # the LP point is outside row i only, or the ray is inconclusive: decide row i
+                # by the plain LP against all rows not yet known to be redundant
+                mask = status != -1
+                mask[i] = False
+                res2 = solve_lp(
+                    A[i], np.vstack([A[mask], CA, A[i]]),
+                    np.concatenate([b[mask], Cb, [b[i] + 1.0]]), maximize=True,
+                ) if j != i else res
+                if j == i:
+                    status[i] = 1
+                else:
+                    status[i] = -1 if (
+                        res2.status == "optimal" and res2.value <= b[i] + REDUNDANCY_TOL
+                    ) else 1
+                break
+            status[j] = 1
     return np.flatnonzero(status == 1)
+
+
+def _irredundant_rows_plain(
+    A: np.ndarray, b: np.ndarray, CA: np.ndarray, Cb: np.ndarray
+) -> np.ndarray:
+    """One LP per row against all other remaining rows (for sets without interior)."""
+    k = A.shape[0]
+    active = np.ones(k, dtype=bool)
+    for i in range(k):
+        active[i] = False
+        res = solve_lp(
+            A[i], np.vstack([A[active], CA, A[i]]),
+            np.concatenate([b[active], Cb, [b[i] + 1.0]]), maximize=True,
+        )
+        if not (res.status == "optimal" and res.value <= b[i] + REDUNDANCY_TOL):
+            active[i] = True
+    return np.flatnonzero(active)
 
 
 def _feasible(A: np.ndarray, b: np.ndarray) -> bool:
@@ -625,29 +689,41 @@ def _feasible(A: np.ndarray, b: np.ndarray) -> bool:
 
 
 def _fm_candidates(
-    A: np.ndarray, b: np.ndarray, col: int, cap: int
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """Eliminate the last column ``col`` by Fourier–Motzkin; None if over ``cap`` rows."""
+    A: np.ndarray, b: np.ndarray, anc: np.ndarray, col: int, n_elim: int, cap: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Eliminate column ``col`` by Fourier–Motzkin; None if over ``cap`` candidate rows.
+
+    Combinations whose ancestor set has more than ``n_elim + 1`` original rows are dropped
+    (Chernikov's rule: they are redundant).
+    """
     c = A[:, col]
     pos = np.flatnonzero(c > 1e-13)
     neg = np.flatnonzero(c < -1e-13)
     zer = np.flatnonzero(np.abs(c) <= 1e-13)
-    if len(pos) * len(neg) + len(zer) > cap:
-        return None
     rest = [j for j in range(A.shape[1]) if j != col]
     new_A = [A[zer][:, rest]]
     new_b = [b[zer]]
+    new_anc = [anc[zer]]
     if len(pos) and len(neg):
+        P_anc = anc[pos]
+        N_anc = anc[neg]
+        # ancestor count of each pair without forming the full boolean tensor
+        counts = (
+            P_anc.sum(axis=1)[:, None] + N_anc.sum(axis=1)[None, :]
+            - P_anc.astype(np.int32) @ N_anc.T.astype(np.int32)
+        )
+        ip, jn = np.nonzero(counts <= n_elim + 1)
+        if ip.size + zer.size > cap:
+            return None
         # row_p / c_p + row_n / |c_n| eliminates the column
         Ap = A[pos][:, rest] / c[pos, None]
         bp = b[pos] / c[pos]
         An = A[neg][:, rest] / -c[neg, None]
         bn = b[neg] / -c[neg]
-        comb_A = (Ap[:, None, :] + An[None, :, :]).reshape(-1, len(rest))
-        comb_b = (bp[:, None] + bn[None, :]).reshape(-1)
-        new_A.append(comb_A)
-        new_b.append(comb_b)
-    return np.vstack(new_A), np.concatenate(new_b)
+        new_A.append(Ap[ip] + An[jn])
+        new_b.append(bp[ip] + bn[jn])
+        new_anc.append(P_anc[ip] | N_anc[jn])
+    return np.vstack(new_A), np.concatenate(new_b), np.vstack(new_anc)
 
 
 def _cdd_try(A: np.ndarray, b: np.ndarray, order, tol: float) -> np.ndarray | None:

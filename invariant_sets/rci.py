@@ -210,6 +210,8 @@ def rpi_inner(
     margin: float = CERT_MARGIN,
     time_budget_s: float | None = None,
     facet_cap: int | None = None,
+    merge_models: bool = True,
+    merge_rel: float = 1e-2,
 ) -> RCIResult:
     """Robust positively invariant set of the closed loop ``u = K z + K_a a`` (an inner RCI set).
 
@@ -243,6 +245,16 @@ def rpi_inner(
         Wall-time cap in seconds (status "cap_reached").
     facet_cap : int, optional
         Cap on the number of rows of ``P`` (status "cap_reached").
+    merge_models : bool
+        With several models, propagate one row per row of ``P`` instead of one per model: the
+        mean of the models' normals ``n̄``, with right-hand side ``min_j (g_j - h_B(n_j - n̄))``
+        where ``B`` is the bounding box of the current ``C ∩ P`` (which contains every later
+        iterate), so the row implies each model's row on the final set. Slightly conservative,
+        but it avoids the sliver facets that near-identical models create (which make
+        floating-point vertex enumeration, and hence verification, fail). Applied to a row only
+        when the tightening is at most ``merge_rel`` times the box width along the row.
+    merge_rel : float
+        Relative tightening allowed for merging (dimensionless).
     """
     t0 = time.perf_counter()
     models, n, C = _check_common(systems, S, C)
@@ -280,8 +292,27 @@ def rpi_inner(
                 frontier_b - _box_support(frontier_A @ Da, s.a_max)
                 - s.disturbance_tightening(frontier_A) - margin
             )
-        cand = Polytope(np.vstack(cand_A), np.concatenate(cand_b), n=n)
         ctx = P.intersect(C)
+        merged = False
+        if len(models) > 1 and merge_models:
+            lo, hi = ctx.bounding_box()
+            if np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)):
+                # one row per frontier row: the mean normal, with the rhs tightened so that it
+                # implies every model's row on the current box (which contains the final set)
+                N = np.stack(cand_A)  # (models, rows, n)
+                g = np.stack(cand_b)
+                n_mean = N.mean(axis=0)
+                dev = N - n_mean[None]
+                h_box = np.where(dev > 0, dev * hi, dev * lo).sum(axis=2)
+                width = np.abs(n_mean) @ (hi - lo)
+                cheap = np.max(h_box, axis=0) <= merge_rel * np.maximum(width, 1e-12)
+                if np.any(cheap):
+                    rest = ~cheap
+                    cand_A = [n_mean[cheap]] + [Nj[rest] for Nj in N]
+                    cand_b = [np.min(g - h_box, axis=0)[cheap]] + [gj[rest] for gj in g]
+                    merged = True
+        info["merged_models"] = merged or info.get("merged_models", False)
+        cand = Polytope(np.vstack(cand_A), np.concatenate(cand_b), n=n)
         h = _support_on(ctx.A, ctx.b, cand.A) if cand.n_facets else np.zeros(0)
         new = h > cand.b + REDUNDANCY_TOL
         if not np.any(new):

@@ -31,7 +31,7 @@ import cdd
 import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import linprog
-from scipy.spatial import ConvexHull
+from scipy.spatial import ConvexHull, HalfspaceIntersection
 
 from .tolerances import VERIFY_TOL
 
@@ -186,18 +186,45 @@ def _enumerate_vertices(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, bool,
                 hi[j] = -res.fun
             else:
                 lo[j] = res.fun
+    if n == 1:
+        # an interval: its end points are the bounding-box LP values
+        return np.unique(np.array([[lo[0]], [hi[0]]]), axis=0), True, "interval"
     centre = (hi + lo) / 2
     half = np.maximum((hi - lo) / 2, 1e-12)
     As = A * half[None, :]
     bs = b - A @ centre
     nrm = np.linalg.norm(As, axis=1)
     As, bs = As / nrm[:, None], bs / nrm
-    orders = [None, *list(cdd.RowOrderType)]
-    for ro in orders:
-        try:
-            Vs, bounded = _cdd_vertices(As, bs, ro)
-        except RuntimeError:
-            continue
+    # Rows that are redundant (own LPs) are dropped before enumeration: near-duplicate rows are
+    # what makes floating-point cddlib fail. Dropping a row can only enlarge the enumerated set
+    # (if the test errs), which keeps the vertex check sound; the successor target keeps every row.
+    keep = np.ones(As.shape[0], dtype=bool)
+    for i in range(As.shape[0]):
+        keep[i] = False
+        res = linprog(-As[i], A_ub=np.vstack([As[keep], As[i]]),
+                      b_ub=np.append(bs[keep], bs[i] + 1.0), bounds=[(None, None)] * n,
+                      method="highs", options=_VERIFY_HIGHS)
+        if not (res.status == 0 and -res.fun <= bs[i] + 1e-10):
+            keep[i] = True
+    As, bs = As[keep], bs[keep]
+    def candidates():
+        for ro in [None, *list(cdd.RowOrderType)]:
+            try:
+                yield (*_cdd_vertices(As, bs, ro), f"cddlib row order {ro}")
+            except RuntimeError:
+                continue
+        # last resort: qhull from a Chebyshev centre (own LP)
+        k = As.shape[0]
+        res = linprog(np.r_[np.zeros(n), -1.0], A_ub=np.hstack([As, np.ones((k, 1))]), b_ub=bs,
+                      bounds=[(None, None)] * n + [(0, None)], method="highs")
+        if res.status == 0 and res.x[-1] > 1e-9:
+            try:
+                hs = HalfspaceIntersection(np.hstack([As, -bs[:, None]]), res.x[:n])
+                yield np.unique(hs.intersections, axis=0), True, "qhull"
+            except Exception:  # noqa: BLE001 - qhull raises its own error types
+                return
+
+    for Vs, bounded, how in candidates():
         if not bounded:
             return np.zeros((0, n)), False, "unbounded (cddlib rays)"
         if Vs.shape[0] == 0:
@@ -208,8 +235,8 @@ def _enumerate_vertices(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, bool,
         if not _hull_is_complete(Vs, As, bs, 1e-9):
             continue
         V = centre + Vs * half
-        return V, True, f"cddlib row order {ro}"
-    return np.zeros((0, n)), True, "vertex enumeration failed for every cddlib row order"
+        return V, True, how
+    return np.zeros((0, n)), True, "vertex enumeration failed (cddlib and qhull)"
 
 
 def _vertices_of_W(W_A: np.ndarray, W_b: np.ndarray) -> np.ndarray:
