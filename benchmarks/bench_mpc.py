@@ -17,7 +17,12 @@ two segment-switching strategies) is run on the same sequences. Times are wall-c
 (vector updates, solve, exact safety check/projection). Only ratios within one run mean anything
 on a shared machine.
 
-Usage: ``python benchmarks/bench_mpc.py [--steps 3000] [--quick]``
+Usage: ``python benchmarks/bench_mpc.py [--steps 3000] [--quick] [--bank DIR [--bank-only]]``
+
+``--bank DIR`` also replays closed-loop states of each axis on the certified models of a stored set
+bank (``mpc-gantry sets build``; e.g. the cached Yuan circle bank under
+``~/.cache/mpc-gantry/sets/``) with the Y section V weights, and reports, besides the times, how far
+the applied OSQP input is from Clarabel's on the same QP.
 """
 
 from __future__ import annotations
@@ -48,6 +53,7 @@ from mpc_gantry.mpc import (  # noqa: E402
     MPCSettings,
     OSQPSettings,
 )
+from mpc_gantry.safety import MixedConstraints  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
 XM_SEGMENTS = (-0.05, 0.0, 0.05)  # beam models [m]; the head position picks one
@@ -268,6 +274,196 @@ def bench_daqp(mpc: AxisMPC, seq_axis, ref: ClarabelQP | None) -> dict | None:
     return out
 
 
+# ---------------------------------------------------------------------------------------------
+# A stored certificate bank (DESIGN section 11): the real sets of a shipped scenario
+# ---------------------------------------------------------------------------------------------
+
+
+def load_bank(directory: Path) -> dict:
+    """Head and beam certificates of a bank written by ``mpc-gantry sets build``."""
+    from mpc_gantry.safety import clip_polygon
+
+    man = json.loads((directory / "manifest.json").read_text())
+    axes: dict[str, list] = {"x": [], "y": []}
+    for entry in man["sets"]:
+        d = np.load(directory / entry["file"], allow_pickle=False)
+        meta = entry["metadata"]
+        arr = {k: np.asarray(d[k], float) for k in d.files if k != "metadata"}
+        arr["interval"] = meta.get("segment_interval_m")
+        axes[meta["axis"]].append(arr)
+    axes["y"].sort(key=lambda a: a["interval"][0] if a["interval"] else 0.0)
+    for ax in axes.values():
+        for a in ax:
+            # Vertices of W (2-D or small): for drawing disturbances at the worst case.
+            q = a["W_A"].shape[1]
+            if q == 2:
+                box = np.array([[-1e6, -1e6], [1e6, -1e6], [1e6, 1e6], [-1e6, 1e6]])
+                a["W_V"] = clip_polygon(box, a["W_A"], a["W_b"])
+            else:
+                import cdd
+
+                M = np.hstack([a["W_b"][:, None], -a["W_A"]])
+                mat = cdd.matrix_from_array(M.tolist(), rep_type=cdd.RepType.INEQUALITY)
+                g = np.array(cdd.copy_generators(cdd.polyhedron_from_matrix(mat)).array)
+                a["W_V"] = g[:, 1:]
+    return axes
+
+
+def bank_axis_mpc(certs: list, N: int, Q: float, R: float) -> AxisMPC:
+    models = [
+        AxisModel(F=c["F"], G=c["G"], E_a=c["E_a"], E_w=c["E_w"], W_A=c["W_A"], W_b=c["W_b"],
+                  H=np.eye(1, c["F"].shape[0]))
+        for c in certs
+    ]  # fmt: skip
+    c0 = certs[0]
+    Y = None
+    if c0["Y_b"].size:
+        Y = [MixedConstraints(c["Y_z"], c["Y_u"], c["Y_a"], c["Y_b"]) for c in certs]
+    P = [(c["A"], c["b"]) for c in certs] if len(certs) > 1 else (c0["A"], c0["b"])
+    return AxisMPC(models, P, (c0["C_A"], c0["C_b"]), (c0["U_A"], c0["U_b"]),
+                   MPCSettings(N=N, Q=Q, R=R), Y=Y)  # fmt: skip
+
+
+def bank_sequence(certs: list, steps: int, N: int, seed: int, Q: float, R: float, known):
+    """Closed loop of one axis on its own certified models; known inputs from ``known(k)``
+    (shape (p,)), scaled back towards 0 where needed so that the reference stays in C."""
+    rng = np.random.default_rng(seed)
+    mpc = bank_axis_mpc(certs, N, Q, R)
+    n = certs[0]["F"].shape[0]
+    z = np.zeros(n)
+    seq = []
+    S = len(certs)
+    for k in range(steps):
+        s = int((k // 200) % S) if S > 1 else 0  # the head sweeps the segments
+        c = certs[s]
+        prev = np.array([known(k + i) for i in range(N)])
+        zc = z.copy()
+        for i in range(N):  # keep C along the preview (the generator's job)
+            lam = 1.0
+            while np.any(c["C_A"] @ (c["F"] @ zc + c["E_a"] @ (lam * prev[i])) > c["C_b"]):
+                lam *= 0.5
+                if lam < 1e-6:
+                    lam = 0.0
+                    break
+            prev[i] *= lam
+            zc = c["F"] @ zc + c["E_a"] @ prev[i]
+        seq.append((z.copy(), prev.copy(), s))
+        r = mpc.step(z, prev, segment=s)
+        V = c["W_V"]
+        w = V[rng.integers(V.shape[0])] if rng.random() < 0.7 else rng.dirichlet(
+            np.ones(V.shape[0])) @ V  # fmt: skip
+        z = c["F"] @ z + c["G"] @ r.u + c["E_a"] @ prev[0] + c["E_w"] @ w
+    return seq
+
+
+def run_bank(directory: Path, steps: int, seed: int, table: list, results: dict) -> None:
+    certs = load_bank(directory)
+    # Y section V weights in scaled units: Q = 1e5 1/m^2 = 1e-7 1/um^2, R = 0.02 1/A^2.
+    Q, R, N = 1e-7, 0.02, 10
+    ax_max = float(certs["x"][0]["a_max"][0])
+    ay_max = float(certs["y"][0]["a_max"][0])
+    f_max = float(certs["y"][0]["a_max"][1])
+    om = 10.0  # rad/s: 0.5 m/s on a 0.05 m circle
+    known_x = lambda k: np.array([-ax_max * np.cos(om * TS * k)])  # noqa: E731
+    known_y = lambda k: np.array([-ay_max * np.sin(om * TS * k),  # noqa: E731
+                                  0.5 * f_max * np.sin(3 * om * TS * k)])  # fmt: skip
+    info = {"dir": str(directory), "head_facets": int(certs["x"][0]["A"].shape[0]),
+            "beam_facets": int(certs["y"][0]["A"].shape[0]), "beam_models": len(certs["y"]),
+            "Q": Q, "R": R, "N": N}  # fmt: skip
+    print(f"bank {directory.name}: head {info['head_facets']} facets, beam "
+          f"{info['beam_facets']} facets x {info['beam_models']} models")  # fmt: skip
+    seq_x = bank_sequence(certs["x"], steps, N, seed, Q, R, known_x)
+    seq_y = bank_sequence(certs["y"], steps, N, seed + 1, Q, R, known_y)
+    out = {"meta": info, "osqp": []}
+    base_x, base_y = bank_axis_mpc(certs["x"], N, Q, R), bank_axis_mpc(certs["y"], N, Q, R)
+    eps3 = OSQPSettings(eps_abs=1e-3, eps_rel=1e-3)
+    configs = (dict(), dict(qp_backoff=1e-2), dict(later_rows="all"), dict(switching="update"),
+               dict(osqp=eps3), dict(osqp=eps3, qp_backoff=1e-2))  # fmt: skip
+    for cfg in configs:
+        st = MPCSettings(N=N, Q=Q, R=R, **cfg)
+        mx, my = _rebuild(base_x, certs["x"], st), _rebuild(base_y, certs["y"], st)
+        refs_x = {s: ClarabelQP(mx, s) for s in range(mx.n_models)}
+        refs_y = {s: ClarabelQP(my, s) for s in range(my.n_models)}
+        rx, sx, tx = _bench_mpc_obj(mx, seq_x, refs_x)
+        ry, sy, ty = _bench_mpc_obj(my, seq_y, refs_y)
+        both = {"solve": stats(list(sx + sy)), "step": stats(list(tx + ty))}
+        label = ", ".join(
+            f"{k}={v.eps_abs if k == 'osqp' else v}".replace("osqp=", "eps=")
+            for k, v in cfg.items()
+        ) or "defaults"  # fmt: skip
+        out["osqp"].append({"config": label, "head": rx, "beam": ry, "both": both})
+        name = f"[bank] OSQP N={N} {label}"
+        table += [_row(name, "head", rx), _row(name, "beam", ry), _row(name, "both", both)]
+    # The same QPs (one per segment) condensed on DAQP, and Clarabel direct, on the same states.
+    for ax, base, sq in (("head", base_x, seq_x), ("beam", base_y, seq_y)):
+        try:
+            dq = {s: CondensedDAQP(base, s) for s in range(base.n_models)}
+        except ImportError:
+            dq = None
+        cl = {s: ClarabelQP(base, s) for s in range(base.n_models)}
+        t_dq, t_cl, it_dq, dev = [], [], [], []
+        for j, (z, a, s) in enumerate(sq):
+            if dq is not None:
+                x, flag, dt, it = dq[s].solve(z, a)
+                t_dq.append(dt)
+                it_dq.append(it)
+            if j % 10 == 0:
+                xr, _st, dt2, _it = cl[s].solve(z, a)
+                t_cl.append(dt2)
+                if dq is not None:
+                    dev.append(float(np.max(np.abs(x[: base.m] - xr[: base.m]))))
+        r_cl = {"solve": stats(t_cl), "samples": len(t_cl)}
+        out[f"Clarabel direct/{ax}"] = r_cl
+        table.append(_row(f"[bank] Clarabel direct N={N}", ax, r_cl))
+        if dq is not None:
+            r_dq = {"solve": stats(t_dq), **it_stats(it_dq), "max_abs_du0_vs_clarabel_A": max(dev)}
+            out[f"DAQP condensed/{ax}"] = r_dq
+            table.append(_row(f"[bank] DAQP condensed N={N}", ax, r_dq))
+    print("[bank] accuracy of the applied solver input vs Clarabel on the same QP [A]:")
+    for e in out["osqp"]:
+        dx = e["head"].get("max_abs_du0_vs_clarabel_A", np.nan)
+        dy = e["beam"].get("max_abs_du0_vs_clarabel_A", np.nan)
+        print(f"  {e['config']:40s} head max {dx:.2e}  beam max {dy:.2e}  "
+              f"fallbacks {e['head']['fallback']}/{e['beam']['fallback']}")  # fmt: skip
+    results["bank"] = out
+
+
+def _rebuild(mpc: AxisMPC, certs: list, st: MPCSettings) -> AxisMPC:
+    models = [s.model for s in mpc._segs]
+    c0 = certs[0]
+    Y = None
+    if c0["Y_b"].size:
+        Y = [MixedConstraints(c["Y_z"], c["Y_u"], c["Y_a"], c["Y_b"]) for c in certs]
+    P = [(c["A"], c["b"]) for c in certs] if len(certs) > 1 else (c0["A"], c0["b"])
+    return AxisMPC(models, P, mpc.C, (mpc.U_A, mpc.U_b), st, Y=Y)
+
+
+def _bench_mpc_obj(mpc: AxisMPC, seq_axis, refs: dict | None = None):
+    """Replay the states through ``mpc``; with ``refs`` (segment -> ClarabelQP of the same QP,
+    built with the same settings) also the largest |u_solver - u_Clarabel| on every 10th step."""
+    solve, step, its, dev = [], [], [], []
+    corr = rec = fb = 0
+    for j, (z, a, s) in enumerate(seq_axis):
+        u_prev = mpc._u_prev.copy()
+        t0 = time.perf_counter()
+        r = mpc.step(z, a, segment=s)
+        step.append(time.perf_counter() - t0)
+        if refs is not None and j % 10 == 0 and not r.fallback:
+            xr = refs[s].solve(z, a, u_prev=u_prev)[0]
+            dev.append(float(np.max(np.abs(r.u_solver - xr[: mpc.m]))))
+        solve.append(r.solve_time_s)
+        its.append(r.iterations)
+        corr += r.corrected
+        rec += r.recovery
+        fb += r.fallback
+    out = {"solve": stats(solve), "step": stats(step), **it_stats(its)}
+    out.update(corrected=corr, recovery=rec, fallback=fb, steps=len(seq_axis))
+    if dev:
+        out["max_abs_du0_vs_clarabel_A"] = max(dev)
+        out["median_abs_du0_vs_clarabel_A"] = float(np.median(dev))
+    return out, np.asarray(solve), np.asarray(step)
+
+
 REGIMES = {
     # Error a few um, far inside the sets: constraints inactive.
     "tracking": dict(Q=1.0, R=0.1),
@@ -291,7 +487,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="fewer configurations")
     ap.add_argument("--every", type=int, default=10, help="cvxpy/Clarabel on every k-th step")
+    ap.add_argument("--bank", type=Path, default=None,
+                    help="also run on a stored certificate bank (DIR with manifest.json)")
+    ap.add_argument("--bank-only", action="store_true", help="only the --bank run")
     args = ap.parse_args(argv)
+    if args.bank_only and args.bank is None:
+        ap.error("--bank-only needs --bank DIR")
 
     t_setup = time.perf_counter()
     head = Problem(head_standin())
@@ -325,7 +526,9 @@ def main(argv: list[str] | None = None) -> int:
         "others": {},
     }
     table: list[tuple] = []
-    for regime, w in REGIMES.items():
+    if args.bank is not None:
+        run_bank(args.bank, args.steps, args.seed, table, results)
+    for regime, w in (REGIMES.items() if not args.bank_only else ()):
         for N in horizons:
             seq = run_sequence(head, beam, beam_models, args.steps, args.seed, N, w)
             seq_x = [(zx, px, 0) for zx, px, _, _, _ in seq]
