@@ -247,6 +247,23 @@ def _vertices_of_W(W_A: np.ndarray, W_b: np.ndarray) -> np.ndarray:
     return V
 
 
+def _support_W(W_A: np.ndarray, W_b: np.ndarray, D: np.ndarray) -> np.ndarray:
+    """max over W of each row of D: from W's vertices, or one LP per row when W is flat."""
+    try:
+        Wv = _vertices_of_W(W_A, W_b)
+        return np.max(D @ Wv.T, axis=1)
+    except ValueError:
+        pass
+    out = np.empty(D.shape[0])
+    for i, d in enumerate(D):
+        res = linprog(-d, A_ub=W_A, b_ub=W_b, bounds=[(None, None)] * D.shape[1],
+                      method="highs", options=_VERIFY_HIGHS)
+        if res.status != 0:
+            raise ValueError("W_A, W_b: got an unbounded or empty W; allowed: a bounded polytope")
+        out[i] = -res.fun
+    return out
+
+
 def _box_corners(a_max: np.ndarray) -> np.ndarray:
     a_max = np.asarray(a_max, float).ravel()
     if a_max.size == 0:
@@ -380,8 +397,7 @@ def verify_rci(
     in_viol = 0.0
     n_lps = 0
     for mi, mdl in enumerate(models):
-        Wv = _vertices_of_W(mdl.W_A, mdl.W_b)
-        hW = np.max((An @ mdl.E_w) @ Wv.T, axis=1)
+        hW = _support_W(mdl.W_A, mdl.W_b, An @ mdl.E_w)
         AG = An @ mdl.G
         UA, Ub = mdl.U_A, mdl.U_b
         for a in _box_corners(mdl.a_max):
