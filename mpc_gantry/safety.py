@@ -393,12 +393,17 @@ def project_onto_polygon(p: NDArray, V: NDArray) -> NDArray:
 class Projector2D:
     """Euclidean projection onto ``{u in R^2 : D u <= r}`` for fixed ``D`` and changing ``r``.
 
-    The projection onto a polygon lies either on one edge (one active row, violated at ``p``: the
-    projection of ``p`` onto that row's line) or at a vertex (two active rows: their intersection).
-    Every such candidate that satisfies all rows is at least as far from ``p`` as the projection,
-    and the projection is among them; so the nearest feasible candidate is the projection. The
-    row pairs and their determinants depend on ``D`` only and are computed once; each call is a
-    few vectorised operations, with no iterations.
+    Exact, by enumeration, no iterations. The projection ``p*`` of an infeasible ``p``
+    satisfies ``p - p* = sum of lambda_i D_i`` over its active rows with ``lambda >= 0``, and
+    (taking the inner product with ``p - p*``) at least one active row is violated at ``p``.
+    Hence:
+
+    * if the projection of ``p`` onto the line of a violated row is feasible, it is ``p*`` (the
+      distance to the polygon is at least the distance to that row's half-plane);
+    * otherwise ``p*`` is a vertex formed by a violated row and some other row: the nearest
+      feasible such intersection.
+
+    Only the few violated rows generate candidates, so each call costs O(violated x rows).
 
     Parameters
     ----------
@@ -414,14 +419,8 @@ class Projector2D:
         nrm = np.sqrt(np.einsum("ij,ij->i", D, D))
         self.const = nrm <= zero
         self.lines = np.flatnonzero(~self.const)
-        Dl = D[self.lines]
-        self.Dl = Dl
-        self.nl2 = nrm[self.lines] ** 2
-        i, j = np.triu_indices(Dl.shape[0], k=1)
-        det = Dl[i, 0] * Dl[j, 1] - Dl[i, 1] * Dl[j, 0]
-        ok = np.abs(det) > 1e-14 * np.sqrt(self.nl2[i] * self.nl2[j])
-        self.pi, self.pj = i[ok], j[ok]
-        self.det = det[ok]
+        self.Dl = D[self.lines]
+        self.nl = nrm[self.lines]
         self.DT = D.T.copy()
 
     def project(self, p: NDArray, r: NDArray, tol: float | None = None) -> NDArray | None:
@@ -435,16 +434,26 @@ class Projector2D:
             tol = 1e-12 * (1.0 + float(np.max(np.abs(r))))
         if np.any(r[self.const] < -tol):
             return None
-        if np.all(self.D @ p <= r + tol):
-            return np.array(p, dtype=float)
-        Dl, pi, pj = self.Dl, self.pi, self.pj
+        Dl, nl = self.Dl, self.nl
         rl = r[self.lines]
         viol = Dl @ p - rl
-        v = viol > 0
-        edges = p[None, :] - (viol[v] / self.nl2[v])[:, None] * Dl[v]
-        vx = (rl[pi] * Dl[pj, 1] - rl[pj] * Dl[pi, 1]) / self.det
-        vy = (Dl[pi, 0] * rl[pj] - Dl[pj, 0] * rl[pi]) / self.det
-        C = np.vstack([edges, np.column_stack([vx, vy])])
+        v = np.flatnonzero(viol > tol)
+        if v.size == 0:
+            return np.array(p, dtype=float) if np.all(self.D @ p <= r + tol) else None
+        edges = p[None, :] - (viol[v] / nl[v] ** 2)[:, None] * Dl[v]
+        feas = np.all(edges @ self.DT <= r[None, :] + tol, axis=1)
+        if np.any(feas):
+            return edges[int(np.flatnonzero(feas)[0])].copy()
+        # Vertices: every violated row with every other row.
+        Dv, rv = Dl[v], rl[v]
+        det = Dv[:, None, 0] * Dl[None, :, 1] - Dv[:, None, 1] * Dl[None, :, 0]
+        ok = np.abs(det) > 1e-14 * nl[v][:, None] * nl[None, :]
+        det = np.where(ok, det, 1.0)
+        vx = (rv[:, None] * Dl[None, :, 1] - rl[None, :] * Dv[:, None, 1]) / det
+        vy = (Dv[:, None, 0] * rl[None, :] - Dl[None, :, 0] * rv[:, None]) / det
+        C = np.column_stack([vx[ok], vy[ok]])
+        if C.shape[0] == 0:
+            return None
         feas = np.all(C @ self.DT <= r[None, :] + tol, axis=1)
         if not np.any(feas):
             return None
