@@ -383,6 +383,68 @@ def test_solver_failure_falls_back_to_projected_plan(head):
         assert head.step1_slack(z0, r.u, a[0]) >= -1e-9
 
 
+def test_time_limit_falls_back_and_stays_safe(head):
+    N = 10
+    mpc = head.mpc(N=N, osqp=OSQPSettings(time_limit=1e-9, check_termination=1))
+    rng = np.random.default_rng(17)
+    for _ in range(10):
+        z0 = head.sample(rng)
+        a = head.a_preview(rng, N)
+        r = mpc.step(z0, a)
+        assert r.status == "run time limit reached"
+        assert r.fallback and not r.recovery
+        assert head.step1_slack(z0, r.u, a[0]) >= -1e-9
+
+
+def test_beam_state_outside_the_set_recovers_with_min_max_violation(beam):
+    N = 8
+    mpc = beam.mpc(N=N)
+    rng = np.random.default_rng(18)
+    F, G, Ea = beam.mod["F"], beam.mod["G"], beam.mod["E_a"]
+    seen = 0
+    for _ in range(30):
+        z0 = beam.V[rng.integers(beam.V.shape[0])].copy()
+        z0[:4] *= 1.8  # plant part well outside P; v_ref stays in C
+        a = beam.a_preview(rng, N)
+        r = mpc.step(z0, a)
+        Dz = beam.A_n @ G
+        rhs = beam.b_n - beam.h - beam.A_n @ (F @ z0 + Ea @ a[0])
+        lp = linprog(
+            [0.0, 0.0, 1.0],
+            A_ub=np.hstack([Dz, -np.ones((Dz.shape[0], 1))]),
+            b_ub=rhs,
+            bounds=[(-10, 10), (-10, 10), (None, None)],
+            method="highs",
+        )
+        if lp.fun <= 1e-9:
+            assert not r.recovery
+            continue
+        seen += 1
+        assert r.recovery and not r.state_in_set
+        assert np.all(np.abs(r.u) <= 10.0 + 1e-12)
+        assert float(np.max(Dz @ r.u - rhs)) == pytest.approx(lp.fun, rel=1e-7, abs=1e-7)
+    assert seen >= 10
+
+
+def test_direct_bindings_equal_the_public_wrapper(head):
+    N = 10
+    a_ref = reference_accel(200 + N, 5.0, 500.0, 2.0)[:, None]
+    runs = {}
+    for b in ("direct", "wrapper"):
+        mpc = head.mpc(N=N, osqp_bindings=b, **REGIMES["boundary"])
+        rng = np.random.default_rng(19)
+        z = np.zeros(3)
+        out = []
+        for k in range(200):
+            r = mpc.step(z, a_ref[k : k + N])
+            out.append((r.u[0], r.iterations, r.status))
+            w = rng.uniform(-2, 2)
+            z = head.mod["F"] @ z + head.mod["G"] @ r.u + head.mod["E_a"] @ a_ref[k]
+            z = z + head.mod["E_w"][:, 0] * w
+        runs[b] = out
+    assert runs["direct"] == runs["wrapper"]  # same solver, same iterates, bit for bit
+
+
 # ---------------------------------------------------------------------------------------------
 # solver behaviour
 # ---------------------------------------------------------------------------------------------
