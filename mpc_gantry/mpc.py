@@ -39,7 +39,8 @@ Differences from Y(22)/(24), decided here (see ``docs/mpc.md``):
 Only vectors (``l``, ``u``, ``q``) change from step to step. Segment switching is either one OSQP
 instance per segment (``switching="instances"``) or one instance whose matrix values are replaced
 on a switch (``switching="update"``; same sparsity pattern, the union over the segments). See
-``benchmarks/bench_mpc.py`` for the measurement that picks the default.
+``benchmarks/bench_mpc.py`` for the measurement that picks the default ("instances": equal or
+faster in every run, up to 2.5x at active constraints).
 
 Also here: the same QP written in cvxpy (what a user would write first) for comparison, and a
 direct Clarabel build of the very same matrices (accurate interior-point reference solution).
@@ -215,6 +216,8 @@ class MPCSettings:
         the exact linear penalty; it makes the slack part strictly convex, which helps ADMM.
     later_rows : "all", "none" or tuple of int
         Which P rows (indices into the given ``P``) are carried, softened, at steps 2..N.
+        Default "none": measured 3-15x more ADMM iterations when carried rows are active, for a
+        guarantee that rests on step 1 alone (``docs/mpc.md``).
     later_mixed : bool
         Carry the mixed rows ``Y``, softened, at steps 1..N-1.
     constrain_sets : bool
@@ -233,7 +236,8 @@ class MPCSettings:
     qp_backoff : float
         Extra tightening of the step-1 rows inside the QP only (normalised row units), so that an
         approximate solution usually passes the exact check without correction. The check itself
-        always uses the exact rows.
+        always uses the exact rows. Keep it below the set's certified worst margin: otherwise the
+        QP can be infeasible near the set's vertices and those steps fall back (safe, but slow).
     check_tol : float
         Tolerance of the exact check (normalised row units).
     proj_margin : float
