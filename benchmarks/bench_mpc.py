@@ -377,8 +377,10 @@ def run_bank(directory: Path, steps: int, seed: int, table: list, results: dict)
     out = {"meta": info, "osqp": []}
     base_x, base_y = bank_axis_mpc(certs["x"], N, Q, R), bank_axis_mpc(certs["y"], N, Q, R)
     eps3 = OSQPSettings(eps_abs=1e-3, eps_rel=1e-3)
-    configs = (dict(), dict(qp_backoff=1e-2), dict(later_rows="all"), dict(switching="update"),
-               dict(osqp=eps3), dict(osqp=eps3, qp_backoff=1e-2))  # fmt: skip
+    configs = (
+        dict(), dict(later_mixed=True), dict(qp_backoff=1e-2), dict(later_rows="all"),
+        dict(switching="update"), dict(osqp=eps3), dict(osqp=eps3, qp_backoff=1e-2),
+    )  # fmt: skip
     for cfg in configs:
         st = MPCSettings(N=N, Q=Q, R=R, **cfg)
         mx, my = _rebuild(base_x, certs["x"], st), _rebuild(base_y, certs["y"], st)

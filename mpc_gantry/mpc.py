@@ -219,7 +219,8 @@ class MPCSettings:
         Default "none": measured 3-15x more ADMM iterations when carried rows are active, for a
         guarantee that rests on step 1 alone (``docs/mpc.md``).
     later_mixed : bool
-        Carry the mixed rows ``Y``, softened, at steps 1..N-1.
+        Carry the mixed rows ``Y``, softened, at steps 1..N-1. Default False: on the real beam
+        bank carrying them cost 3x the solve time (110 vs 40 median iterations).
     constrain_sets : bool
         False gives the comparison MPC without set constraints (same cost, only ``u in U``).
     warm_start : "shift", "previous" or "none"
@@ -253,7 +254,7 @@ class MPCSettings:
     soft_weight: float = 1e3
     soft_quadratic: float = 100.0
     later_rows: Literal["all", "none"] | tuple[int, ...] = "none"
-    later_mixed: bool = True
+    later_mixed: bool = False
     constrain_sets: bool = True
     warm_start: Literal["shift", "previous", "none"] = "shift"
     switching: Literal["instances", "update"] = "instances"

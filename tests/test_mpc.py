@@ -519,7 +519,7 @@ def test_cvxpy_formulation_is_the_same_qp(head):
     )  # fmt: skip
     mpc = AxisMPC(
         head.model, (head.A, head.b), head.C, head.U,
-        MPCSettings(N=N, Q=1.0, R=0.1, Rd=0.5, later_rows=(0, 2, 5)), Y=Y,
+        MPCSettings(N=N, Q=1.0, R=0.1, Rd=0.5, later_rows=(0, 2, 5), later_mixed=True), Y=Y,
     )  # fmt: skip
     cl = ClarabelQP(mpc)
     cv = CvxpyAxisQP(mpc)
