@@ -11,6 +11,7 @@ LPs are solved by HiGHS through :func:`scipy.optimize.linprog`; vertices come fr
 from __future__ import annotations
 
 import itertools
+import time
 from collections.abc import Sequence
 
 import cdd
@@ -22,6 +23,15 @@ from .tolerances import EMPTY_TOL, FEAS_TOL, REDUNDANCY_TOL, ZERO_ROW_TOL
 #: Default cap on the number of candidate rows one Fourier–Motzkin step may create before the
 #: projection switches to the exact vertex-based method.
 FM_CANDIDATE_CAP = 20000
+
+
+class DeadlineExceeded(RuntimeError):
+    """Raised inside long operations when the caller's wall-clock deadline has passed."""
+
+
+def _check_deadline(deadline: float | None) -> None:
+    if deadline is not None and time.perf_counter() > deadline:
+        raise DeadlineExceeded("wall-clock deadline passed")
 
 
 def _as_matrix(A: np.ndarray | Sequence, name: str) -> np.ndarray:
@@ -432,8 +442,12 @@ class Polytope:
         context: Polytope | None = None,
         method: str = "auto",
         fm_cap: int = FM_CANDIDATE_CAP,
+        deadline: float | None = None,
     ) -> Polytope:
         """Projection onto the coordinates ``keep`` (in that order).
+
+        ``deadline`` (a :func:`time.perf_counter` value) makes it raise
+        :class:`DeadlineExceeded` once passed.
 
         Parameters
         ----------
@@ -465,6 +479,7 @@ class Polytope:
         # k eliminations a row built from more than k + 1 original rows is redundant
         anc = np.eye(A.shape[0], dtype=bool)
         for step in range(len(elim)):
+            _check_deadline(deadline)
             col = A.shape[1] - 1
             cand = _fm_candidates(A, b, anc, col, step + 1, cap=fm_cap)
             if cand is None:
@@ -488,7 +503,7 @@ class Polytope:
                 ctx_A = np.hstack([context.A, np.zeros((context.n_facets, A.shape[1] - nk))])
                 ctx_b = context.b
             if A.shape[0]:
-                kept = _irredundant_rows(A, b, ctx_A, ctx_b)
+                kept = _irredundant_rows(A, b, ctx_A, ctx_b, deadline=deadline)
                 if kept is None:
                     return Polytope(np.zeros((1, nk)), np.array([-1.0]), n=nk)
                 A, b, anc = A[kept], b[kept], anc[kept]
@@ -561,7 +576,7 @@ def _interior_point(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray | None, fl
 
 
 def _irredundant_rows(
-    A: np.ndarray, b: np.ndarray, CA: np.ndarray, Cb: np.ndarray
+    A: np.ndarray, b: np.ndarray, CA: np.ndarray, Cb: np.ndarray, deadline: float | None = None
 ) -> np.ndarray | None:
     """Indices of rows of (A, b) not redundant on {A x <= b} ∩ {CA x <= Cb}; None when empty.
 
@@ -620,9 +635,13 @@ def _irredundant_rows(
         second = np.partition(t, 1, axis=0)[1]
     else:
         second = np.full(n_dir, np.inf)
-    ok = np.isfinite(tmin) & (tmin < tc) & (second - tmin > 1e-9 * np.maximum(1.0, tmin))
+    with np.errstate(invalid="ignore"):
+        gap = second - tmin
+    ok = np.isfinite(tmin) & (tmin < tc) & (gap > 1e-9 * np.maximum(1.0, tmin))
     status[np.unique(hit[ok])] = 1
-    for i in np.flatnonzero(status == 0):
+    for count, i in enumerate(np.flatnonzero(status == 0)):
+        if count % 64 == 0:
+            _check_deadline(deadline)
         if status[i] != 0:
             continue  # became known as irredundant through a ray of an earlier test
         for _ in range(k + 1):

@@ -48,6 +48,7 @@ def pre_box(
     margin: float = 0.0,
     context: Polytope | None = None,
     method: str = "auto",
+    deadline: float | None = None,
 ) -> Polytope:
     """Robust predecessor of ``P`` for every model of ``systems`` (∀a ∃u ∀w game).
 
@@ -68,6 +69,8 @@ def pre_box(
         caller intersects with ``P`` anyway); used to prune during the projection.
     method : {"auto", "fm", "vertex"}
         Projection method, see :meth:`Polytope.project`.
+    deadline : float, optional
+        A :func:`time.perf_counter` value after which :class:`DeadlineExceeded` is raised.
 
     Returns
     -------
@@ -102,7 +105,9 @@ def pre_box(
     rows_A, rows_b = [], []
     for sys in models:
         lifted = _lifted(sys, P, margin)
-        proj = lifted.project(list(range(n + p)), context=ctx_za, method=method)
+        proj = lifted.project(
+            list(range(n + p)), context=ctx_za, method=method, deadline=deadline
+        )
         for a in sys.a_vertices():
             sl = proj.slice(list(range(n, n + p)), a) if p else proj
             rows_A.append(sl.A)

@@ -25,7 +25,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
-from .polytope import Polytope, _irredundant_rows
+from ._lp import solve_lp
+from .polytope import DeadlineExceeded, Polytope, _irredundant_rows
 from .pre import pre_box
 from .system import LinearSystem, as_system_list
 from .tolerances import CERT_MARGIN, EMPTY_TOL, REDUNDANCY_TOL
@@ -421,9 +422,17 @@ def max_rci(
     info: dict = {"margin": margin}
     if _empty_on(P, C):
         return _result(P, C, "empty", False, "S ∩ C is empty", 0, facets, t0, "max_rci", info)
+    deadline = None if time_budget_s is None else t0 + time_budget_s
     for it in range(1, max_iter + 1):
         ctx = P.intersect(C)
-        Q = pre_box(models, P, C=C, margin=margin, context=P, method=method)
+        try:
+            Q = pre_box(models, P, C=C, margin=margin, context=P, method=method,
+                        deadline=deadline)
+        except DeadlineExceeded:
+            return _result(P, C, "cap_reached", False,
+                           f"time budget {time_budget_s} s reached in iteration {it}; "
+                           "the outside-in iterate is NOT RCI",
+                           it - 1, facets, t0, "max_rci", info)
         if _empty_on(Q.intersect(P), C):
             return _result(Q.intersect(P), C, "empty", False,
                            f"no RCI set exists inside S on C (empty at iteration {it})",
@@ -475,9 +484,10 @@ def grow_rci(
     With a reference domain the inclusion ``C ∩ Ω ⊆ Pre(Ω)`` only holds on ``C``, while the
     successor ``z+`` may leave ``C`` for box values of ``a`` the reference generator never uses;
     then ``z+ ∈ Ω`` does not imply ``z+ ∈ Pre(Ω)`` and the argument above (and DESIGN section 6's
-    claim) breaks. So every iterate is *checked*: ``K`` is accepted as RCI when
-    ``C ∩ K ⊆ Pre_box(K ⊖ margin)`` (the predecessor is computed anyway for the next step), and
-    the result is the last accepted iterate. ``info["certified"]`` lists the check per iteration.
+    claim) breaks. So every iterate is *checked* before it is accepted: one LP per vertex of
+    ``C ∩ K``, vertex of the known-input box and model (is there an admissible ``u`` with the
+    successor in ``K ⊖ margin`` for every ``w``? by convexity this decides RCI). The result is
+    the last accepted iterate; ``info["certified"]`` lists the check per iteration.
 
     Parameters
     ----------
@@ -491,12 +501,14 @@ def grow_rci(
         Reference domain; taken from ``seed`` when it is an :class:`RCIResult` and ``C`` is None.
     max_iter, time_budget_s, facet_cap :
         Stopping rules; any of them ends with status "stopped" and the last accepted iterate.
+        The time budget is also enforced inside a running projection.
     margin : float
         Built-in certification margin.
     method : str
         Projection method for :func:`pre_box`.
     """
     t0 = time.perf_counter()
+    deadline = None if time_budget_s is None else t0 + time_budget_s
     if isinstance(seed, RCIResult):
         if C is None:
             C = seed.C
@@ -513,26 +525,32 @@ def grow_rci(
     if _empty_on(K, C):
         return _result(K, C, "empty", False, "the seed is empty on C", 0, facets, t0,
                        "grow_rci", info)
-    Q = pre_box(models, K, C=C, margin=margin, context=S, method=method)
-    ok = _is_inside(K.intersect(C), Q) and ctx_S.contains_polytope(K.intersect(C))
-    if not ok:
+    if not _bounded_on(K, C):
+        return _result(K, C, "unbounded", False, "the seed is unbounded on C", 0, facets, t0,
+                       "grow_rci", info)
+    if not (ctx_S.contains_polytope(K.intersect(C)) and _vertex_check(models, K, C, margin / 2)):
         return _result(K, C, "error", False,
-                       "the seed is not RCI (C ∩ K ⊄ Pre_box(K) or ⊄ S); start from an RCI set",
-                       0, facets, t0, "grow_rci", info)
-    best = K
-    best_it = 0
+                       "the seed is not RCI (C ∩ K ⊄ S or some vertex cannot be kept in K); "
+                       "start from an RCI set", 0, facets, t0, "grow_rci", info)
+    best, best_it = K, 0
     for it in range(1, max_iter + 1):
+        try:
+            Q = pre_box(models, K, C=C, margin=margin, context=S, method=method,
+                        deadline=deadline)
+        except DeadlineExceeded:
+            return _result(best, C, "stopped", True,
+                           f"time budget {time_budget_s} s reached in iteration {it}; returning "
+                           f"the last certified iterate ({best_it})", it - 1, facets, t0,
+                           "grow_rci", info)
         K_new = S.intersect(Q).minimal(context=C)
         if K.intersect(C).contains_polytope(K_new.intersect(C)):
             info["certified"].append(True)
-            facets.append(K_new.n_facets)
             return _result(best, C, "converged", True,
                            f"fixed point reached after {it} iterations (maximal RCI set)",
                            it, facets, t0, "grow_rci", info)
         K = K_new
         facets.append(K.n_facets)
-        Q = pre_box(models, K, C=C, margin=margin, context=S, method=method)
-        certified = _is_inside(K.intersect(C), Q)
+        certified = _bounded_on(K, C) and _vertex_check(models, K, C, margin / 2)
         info["certified"].append(bool(certified))
         if certified:
             best, best_it = K, it
@@ -548,6 +566,39 @@ def grow_rci(
     return _result(best, C, "stopped", True,
                    f"iteration cap {max_iter} reached; returning the last certified iterate "
                    f"({best_it})", max_iter, facets, t0, "grow_rci", info)
+
+
+def _vertex_check(models: list[LinearSystem], K: Polytope, C: Polytope, slack: float) -> bool:
+    """RCI test of C ∩ K by one LP per (vertex, a-vertex, model): max t with the successor
+    inside K ⊖ (t + w-tightening), u ∈ U, (z, u, a) ∈ Y; accept when t >= slack everywhere."""
+    try:
+        V = K.intersect(C).minimal().vertices()
+    except ValueError:
+        return False
+    if V.shape[0] == 0:
+        return False
+    A, b = K.A, K.b
+    for s in models:
+        hW = s.disturbance_tightening(A)
+        m = s.m
+        rows = [np.hstack([A @ s.G, np.ones((A.shape[0], 1))]),
+                np.hstack([s.U_A, np.zeros((s.U_A.shape[0], 1))])]
+        if s.has_mixed:
+            rows.append(np.hstack([s.Y_u, np.zeros((s.Y_u.shape[0], 1))]))
+        A_ub = np.vstack(rows)
+        c = np.zeros(m + 1)
+        c[-1] = 1.0
+        for a in s.a_vertices():
+            Ea = s.E_a @ a if s.p else np.zeros(s.n)
+            for v in V:
+                rhs = [b - hW - A @ (s.F @ v + Ea), s.U_b]
+                if s.has_mixed:
+                    rhs.append(s.Y_b - s.Y_z @ v - (s.Y_a @ a if s.p else 0.0))
+                res = solve_lp(c, A_ub, np.concatenate(rhs),
+                               bounds=[(None, None)] * m + [(None, 1e6)], maximize=True)
+                if res.status != "optimal" or res.value < slack:
+                    return False
+    return True
 
 
 def _is_inside(X: Polytope, Q: Polytope) -> bool:

@@ -204,9 +204,13 @@ def test_beam_multi_model(beam):
 
 @pytest.mark.slow
 def test_beam_grow_verified(beam, beam_rpi):
+    """One inside-out step on the 5-state problem (the next projection is stopped by the time
+    budget): the returned iterate is verified and strictly larger than the seed."""
     sys, S, C = beam
-    g = grow_rci(sys, S, beam_rpi, max_iter=2, time_budget_s=60)
-    assert g.rci, g.message
+    g = grow_rci(sys, S, beam_rpi, max_iter=2, time_budget_s=5)
+    assert g.rci and g.status in ("stopped", "converged"), g.message
+    assert g.info["certified"][:1] == [True]
     v = _verify(g, sys, S)
     assert v.passed, v.message
     assert g.set.contains_polytope(beam_rpi.set, tol=1e-6)
+    assert not beam_rpi.set.contains_polytope(g.set, tol=1e-6)
