@@ -337,6 +337,20 @@ def _hrep(obj: Any, name: str, dim: int | None = None) -> tuple[NDArray, NDArray
     return A, b
 
 
+def _is_single_hrep(obj: Any) -> bool:
+    """True for one (A, b) pair or an object with .A and .b; False for a sequence of them."""
+    if hasattr(obj, "A") and hasattr(obj, "b"):
+        return True
+    if not (isinstance(obj, list | tuple) and len(obj) == 2):
+        return False
+    try:
+        A = np.asarray(obj[0], dtype=float)
+        b = np.asarray(obj[1], dtype=float)
+    except (TypeError, ValueError):
+        return False  # ragged: a pair of (A, b) pairs
+    return A.ndim == 2 and b.ndim == 1
+
+
 def _weight(x: Any, dim: int, name: str, definite: bool) -> NDArray:
     W = np.asarray(x, dtype=float)
     if W.ndim == 0:
@@ -563,14 +577,14 @@ class AxisMPC:
         self.R = _weight(st.R, m, "settings.R", definite=True)
         self.Rd = None if st.Rd is None else _weight(st.Rd, m, "settings.Rd", definite=False)
 
-        P_list = (
-            list(P)
-            if isinstance(P, list | tuple)
-            and len(P) == S
-            and S > 1
-            and (not (len(P) == 2 and np.ndim(P[1]) == 1 and np.ndim(P[0]) == 2))
-            else [P] * S
-        )
+        if _is_single_hrep(P):
+            P_list = [P] * S
+        elif isinstance(P, list | tuple) and len(P) == S:
+            P_list = list(P)
+        else:
+            raise InputError(
+                "P", type(P).__name__, f"one H-representation (A, b), or a sequence of {S}"
+            )
         P_hr = [_hrep(Pi, f"P[{i}]", n) for i, Pi in enumerate(P_list)]
         k_P = P_hr[0][0].shape[0]
         if any(A.shape[0] != k_P for A, _ in P_hr):

@@ -684,6 +684,24 @@ def test_switching_instances_and_update_agree(beam):
     assert np.median(gaps) > 1e-2, gaps
 
 
+def test_p_shared_or_per_model(beam):
+    mods = [beam_standin(x) for x in (-0.05, 0.05)]
+    models = [
+        AxisModel(F=m["F"], G=m["G"], E_a=m["E_a"], E_w=m["E_w"], W_A=m["W_A"], W_b=m["W_b"],
+                  H=m["H"])
+        for m in mods
+    ]  # fmt: skip
+    st = MPCSettings(N=5)
+    shared = AxisMPC(models, (beam.A, beam.b), beam.C, beam.U, st)
+    per = AxisMPC(models, [(beam.A, beam.b), (beam.A, 2.0 * beam.b)], beam.C, beam.U, st)
+    np.testing.assert_allclose(shared._segs[1].A_n, per._segs[1].A_n)
+    # The second model's P has twice the offsets: its step-1 rhs is b_n - h with the larger b.
+    assert np.all(per._segs[1].b1 > shared._segs[1].b1)
+    np.testing.assert_allclose(per._segs[0].b1, shared._segs[0].b1)
+    with pytest.raises(InputError, match="P"):
+        AxisMPC(models, [(beam.A, beam.b)] * 3, beam.C, beam.U, st)
+
+
 # ---------------------------------------------------------------------------------------------
 # bad input
 # ---------------------------------------------------------------------------------------------
