@@ -674,8 +674,10 @@ def _section_header(cert, s: dict) -> str:
         head = ("<b>This cut is NOT certified.</b> The following links of the argument failed "
                 "(any one of them voids the guarantee):")
     reasons = "".join(f"<li>{_e(r)}</li>" for r in s["reasons"])
+    h1 = ("Contour-tolerance certificate" if word == "PASS"
+          else "Contour-tolerance check: NOT CERTIFIED")
     return (
-        f'<h1>Contour-tolerance certificate: {_e(sc.name)}</h1>'
+        f'<h1>{h1}: {_e(sc.name)}</h1>'
         f'<p class="sub">Machine <b>{_e(cert.machine.name)}</b> · scenario <b>{_e(sc.name)}</b>'
         f" · mpc-gantry {_e(s.get('toolbox_version', ''))} · summary schema "
         f"{_e(s['schema_version'])}</p>"
@@ -865,10 +867,26 @@ def _section_disturbance(cert, s: dict) -> str:
          f"|d theta_ddot| ≤ {_num(info_y.get('theta_ddot_limit_m_s2'))} m/s²",
          _num(uy, 100, ".3g"), _okcell(uy is not None and uy <= 1.0)],
     ]
+    res_rows = []
+    for name, ax in (("head", cert.pair.head), ("beam", cert.pair.beam)):
+        rs = ax.problem.residuals
+        facets = sorted({int(r.W_b.size) for r in rs})
+        r0 = rs[0]
+        coords = ", ".join(f"{n} [{u}]" for n, u in zip(r0.names, r0.units, strict=True))
+        res_rows.append([_e(name), str(len(rs)), _e("/".join(str(f) for f in facets)),
+                         _e(coords), _e(", ".join(_num(v) for v in np.ravel(r0.extra)))])
     return (
         '<h2 id="disturbance">Disturbance: W as used and as realised</h2>'
+        "<p>The continuous disturbance bounds below are mapped through one sample into "
+        "polytopic outer approximations W of the one-step residual of each discrete model, plus "
+        "the per-sample terms (encoder quantisation). The realised residual is measured at every "
+        "step on the high-fidelity plant; its utilisation is max(W_A r / W_b), above 100 % "
+        "outside W.</p>"
         + _table(["set", "as used in the set computation", "worst realised [% of W]",
                   "inside W"], rows, (2,))
+        + "<h3>Residual sets W (discrete, scaled units)</h3>"
+        + _table(["axis", "models", "facets", "coordinates", "per-sample terms added"],
+                 res_rows, (1,))
     )
 
 

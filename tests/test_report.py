@@ -405,7 +405,7 @@ def test_fail_verdict_is_written_unmistakably(cert, tmp_path):
     report.validate_summary(d)
     assert d["verdict"] == "FAIL" and d["reasons"] == reasons
     text = html_path.read_text()
-    assert "<title>FAIL" in text
+    assert "<title>FAIL" in text and "NOT CERTIFIED" in text[: text.index('id="verdict"')]
     assert 'class="verdict fail"' in text and 'class="verdict pass"' not in text
     top = text[: text.index('id="cut"')]
     assert "NOT certified" in top
@@ -452,3 +452,13 @@ def test_signed_deviation_on_a_circle():
     np.testing.assert_allclose(dev, -dr, atol=1e-12)
     np.testing.assert_allclose(np.hypot(foot[:, 0], foot[:, 1]), rho, atol=1e-9)
     np.testing.assert_allclose(foot, tool - dev[:, None] * nrm, atol=1e-8)
+
+
+def test_events_are_listed_and_escaped(cert):
+    """The renderer lists a run's events (set exits, recoveries) verbatim and HTML-escaped."""
+    res = dataclasses.replace(cert.result, events=["step 3: beam state outside its set",
+                                                   "step 4: <x> & y"])
+    text = report._section_events(dataclasses.replace(cert, result=res), {})
+    assert "Events (2)" in text and "step 3: beam state outside its set" in text
+    assert "&lt;x&gt; &amp; y" in text and "<x>" not in text
+    assert "None: no recovery" in report._section_events(cert, {}) or cert.result.events
