@@ -9,7 +9,7 @@ from conftest import beam_gains, head_gains
 from scipy.optimize import linprog
 from standin_models import beam_axis, head_axis
 
-from invariant_sets import Polytope, grow_rci, max_rci, rpi_inner, verify_rci
+from invariant_sets import LinearSystem, Polytope, grow_rci, max_rci, rpi_inner, verify_rci
 
 
 def _verify(res, sys, S):
@@ -214,3 +214,43 @@ def test_beam_grow_verified(beam, beam_rpi):
     assert v.passed, v.message
     assert g.set.contains_polytope(beam_rpi.set, tol=1e-6)
     assert not beam_rpi.set.contains_polytope(g.set, tol=1e-6)
+
+
+def test_head_strict_game_set_passes_box_game_verifier(head, head_max):
+    """A set built for the stricter ∃u∀a game (a treated as an unknown disturbance) is accepted
+    by the verifier of the ∀a∃u game, and lies inside the ∀a∃u maximal set."""
+    sys, S, C = head
+    q = sys.q
+    W_A = np.block([[sys.W_A, np.zeros((sys.W_A.shape[0], 1))],
+                    [np.zeros((2, q)), np.array([[1.0], [-1.0]])]])
+    W_b = np.concatenate([sys.W_b, sys.a_max, sys.a_max])
+    strict = LinearSystem(F=sys.F, G=sys.G, E_a=np.zeros((3, 0)), a_max=[],
+                          E_w=np.hstack([sys.E_w, sys.E_a]), W_A=W_A, W_b=W_b,
+                          U_A=sys.U_A, U_b=sys.U_b)
+    r = max_rci(strict, S, C, max_iter=100)
+    assert r.rci, r.message
+    v = verify_rci(r.P.A, r.P.b, sys, C_A=C.A, C_b=C.b, S_A=S.A, S_b=S.b)
+    assert v.passed, v.message
+    assert head_max.set.contains_polytope(r.set, tol=1e-6)
+
+
+def test_head_mixed_constraint_acceleration_bound(head):
+    """A mixed constraint bounding the plant acceleration (affine in state and input):
+    |-(b/M) ẋ + (k/M) i| <= 12 m/s², i.e. in scaled units (ẋ in mm/s)."""
+    sys, S, C = head
+    b_over_m, k_over_m, acc_max = 60.0 / 35.0, 60.0 / 35.0, 12.0
+    Y_z = np.array([[0.0, -b_over_m * 1e-3, 0.0], [0.0, b_over_m * 1e-3, 0.0]])
+    Y_u = np.array([[k_over_m], [-k_over_m]])
+    sysY = LinearSystem(F=sys.F, G=sys.G, E_a=sys.E_a, a_max=sys.a_max, E_w=sys.E_w,
+                        W_A=sys.W_A, W_b=sys.W_b, U_A=sys.U_A, U_b=sys.U_b, Y_z=Y_z, Y_u=Y_u,
+                        Y_a=np.zeros((2, 1)), Y_b=[acc_max, acc_max])
+    K, K_a = head_gains(sys)
+    for res in (rpi_inner(sysY, S, C, K=K, K_a=K_a), max_rci(sysY, S, C, max_iter=100)):
+        assert res.rci, res.message
+        v = _verify(res, sysY, S)
+        assert v.passed, v.message
+        assert v.input_violation <= 1e-9
+    # the bound costs something: the maximal set without it is strictly larger
+    free = max_rci(sys, S, C, max_iter=100)
+    assert free.set.contains_polytope(res.set, tol=1e-6)
+    assert not res.set.contains_polytope(free.set, tol=1e-6)
