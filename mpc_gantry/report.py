@@ -82,9 +82,9 @@ def _jsonable(x: Any) -> Any:
 def validate_summary(d: dict) -> None:
     """Check a summary dict against the schema and the cross-field rules a schema cannot state.
 
-    The cross-field rules: a PASS has the achieved contour error within the certified bound and
-    the certified bound within ``eps_c``; the certified bound is the Lemma-1 or the Euclidean
-    bound when those are present.
+    The cross-field rules: the certified bound is at most the Lemma-1 bound (when present); a
+    PASS has the achieved contour error within the certified bound and the certified bound
+    within ``eps_c``.
 
     Parameters
     ----------
@@ -108,10 +108,12 @@ def validate_summary(d: dict) -> None:
         raise InputError(f"summary.{where}", e.instance, f"{e.message}{more}")
     b, a = d["bounds"], d["achieved"]
     bound = b["certified_contour_bound_m"]
-    named = [b[k] for k in ("lemma1_bound_m", "euclidean_bound_m") if k in b]
-    if named and not any(math.isclose(bound, v, rel_tol=1e-12) for v in named):
+    # Lemma 1 is the loosest bound the toolbox states; the Euclidean and any path-specific bound
+    # are tighter, so a certified bound above it is an error in the summary
+    lemma1 = b.get("lemma1_bound_m")
+    if lemma1 is not None and bound > lemma1 * (1 + 1e-12):
         raise InputError("summary.bounds.certified_contour_bound_m", bound,
-                         f"the Lemma-1 or the Euclidean bound ({named})")
+                         f"<= the Lemma-1 bound lemma1_bound_m = {lemma1}")
     if d["verdict"] == "PASS":
         if bound > b["eps_c_m"]:
             raise InputError("summary.bounds.certified_contour_bound_m", bound,
@@ -728,6 +730,7 @@ def _section_bounds(cert, s: dict) -> str:
     sb = s["bounds"]
     used = cert.bound_kind
     is_euc = math.isclose(cert.bound, b.euclidean, rel_tol=1e-12)
+    is_l1 = not is_euc and math.isclose(cert.bound, b.lemma1, rel_tol=1e-12)
     rows = [
         ["requested: tolerance eps_c", _num(tol.eps_c, 1e3), "", "scenario"],
         ["requested: eps_x, eps_y", f"{_num(tol.eps_x, 1e3)}, {_num(tol.eps_y, 1e3)}", "",
@@ -736,11 +739,14 @@ def _section_bounds(cert, s: dict) -> str:
          "extents of the computed sets + budget terms"],
         ["certified |theta|", f"{_num(b.theta, 1e6)} µrad", "", "max |theta| over the beam set"
          " + encoder error"],
-        ["Lemma 1: |e_x| + |e_y|", _num(b.lemma1, 1e3), "" if is_euc else "<b>used</b>",
+        ["Lemma 1: |e_x| + |e_y|", _num(b.lemma1, 1e3), "<b>used</b>" if is_l1 else "",
          "Yuan et al. Lemma 1"],
         ["Euclidean: √(e_x² + e_y²)", _num(b.euclidean, 1e3), "<b>used</b>" if is_euc else "",
          "distance to the reference point bounds the distance to the path"],
     ]
+    if not (is_euc or is_l1):
+        rows.append([_e(f"path-specific: {used}"), _num(cert.bound, 1e3), "<b>used</b>",
+                     "tighter bound for this path"])
     paper = cert.scenario.paper_result or {}
     ach = s["achieved"]
     prow = [

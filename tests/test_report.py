@@ -190,9 +190,12 @@ def test_cross_field_rules(written):
     bound = d["bounds"]["certified_contour_bound_m"]
     with pytest.raises(InputError, match="max_contour_error_m"):
         report.validate_summary(_mutated(d, ("achieved", "max_contour_error_m"), 1.01 * bound))
+    lemma1 = d["bounds"]["lemma1_bound_m"]
     with pytest.raises(InputError, match="certified_contour_bound_m"):
         report.validate_summary(_mutated(d, ("bounds", "certified_contour_bound_m"),
-                                         0.999 * bound))
+                                         1.01 * lemma1))
+    # a tighter (e.g. path-specific) certified bound is legal
+    report.validate_summary(_mutated(d, ("bounds", "certified_contour_bound_m"), 0.9 * bound))
 
 
 # ---- HTML ---------------------------------------------------------------------------------------
