@@ -465,3 +465,22 @@ def test_events_are_listed_and_escaped(cert):
     assert "Events (2)" in text and "step 3: beam state outside its set" in text
     assert "&lt;x&gt; &amp; y" in text and "<x>" not in text
     assert "None: no recovery" in report._section_events(cert, {}) or cert.result.events
+
+
+def test_plotted_states_are_the_sets_coordinates(cert):
+    """The closed-loop points drawn over the sets are in the sets' own coordinates: every true
+    state lies in C ∩ P up to the encoder error of the measured state the controller kept in the
+    set (an independent check of the coordinate mapping the plots use)."""
+    cp = cert.machine.control_params()
+    q_um = cp.encoder_m / 1e-6
+    zx, zy = report._reduced_trajectories(cert)
+    # measured minus true: positions round to q (y_N averages two encoders), theta to q / 2L
+    delta_x = np.array([q_um / 2, 0.0, 0.0])
+    delta_y = np.array([q_um / 2, q_um / (2 * cp.L), 0.0, 0.0, 0.0])
+    for ax, z, delta in ((cert.pair.head, zx, delta_x), (cert.pair.beam, zy, delta_y)):
+        A, b = report._axis_polytope(ax)
+        slack = np.abs(A) @ delta + 1e-9 * np.maximum(1.0, np.abs(b))
+        viol = z[:-1] @ A.T - b - slack  # the last sample is after the last control step
+        assert np.max(viol) <= 0.0, (ax.problem.axis, float(np.max(viol)))
+        # and the check is not vacuous: the run uses a real part of the set
+        assert np.max(z[:-1] @ A.T - b) > -0.9 * np.max(np.abs(b))
