@@ -277,7 +277,8 @@ def _chromium() -> str:
 def _chromium_run(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
     env = dict(os.environ, HOME=str(cwd))  # chromium writes its profile under HOME
     return subprocess.run(
-        [_chromium(), "--headless", "--disable-gpu", "--no-sandbox", "--no-first-run",
+        [_chromium(), "--headless", "--disable-gpu", "--no-sandbox", "--disable-dev-shm-usage",
+         "--no-first-run",
          "--disable-extensions", f"--user-data-dir={cwd / 'profile'}", *args],
         capture_output=True, text=True, timeout=120, cwd=cwd, env=env, check=False,
     )
