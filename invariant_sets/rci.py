@@ -235,7 +235,8 @@ def rpi_inner(
         Reference domain (not made robust).
     K : array (m, n) or list of arrays, optional
         Feedback gain(s) (one per model, or one for all). Default: LQR with identity weights on
-        the first model.
+        the first model (discounted by 0.999 when the plain DARE has no stabilising solution);
+        identity weights are rarely a good choice in scaled units, so pass your own.
     K_a : array (m, p) or list, optional
         Known-input feedforward (default 0).
     max_iter : int
@@ -262,7 +263,12 @@ def rpi_inner(
     m, p = models[0].m, models[0].p
     Ks = _per_model(K, len(models), (m, n), "K")
     if Ks is None:
-        Ks = [lqr_gain(models[0].F, models[0].G, np.eye(n), np.eye(m))] * len(models)
+        try:
+            k0 = lqr_gain(models[0].F, models[0].G, np.eye(n), np.eye(m))
+        except ValueError:
+            # reference states (uncontrollable modes at 1): the discounted problem has a solution
+            k0 = lqr_gain(models[0].F, models[0].G, np.eye(n), np.eye(m), discount=0.999)
+        Ks = [k0] * len(models)
     Kas = _per_model(K_a, len(models), (m, p), "K_a")
     if Kas is None:
         Kas = [np.zeros((m, p))] * len(models)
