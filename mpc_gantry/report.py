@@ -197,24 +197,43 @@ def _signed_deviation(path, tool: np.ndarray, s_ref: np.ndarray) -> tuple[np.nda
         Signed deviation, positive to the left of the direction of travel [m].
     normal : ndarray (K, 2)
         Unit left normal of the path at the foot points.
+
+    Rows with a non-finite tool point come back as NaN.
     """
-    s_best = np.asarray(s_ref, float).copy()
+    tool = np.asarray(tool, float)
+    s_ref = np.asarray(s_ref, float)
+    ok = np.all(np.isfinite(tool), axis=1)  # a diverged run: draw what is finite
+    foot = np.full_like(tool, np.nan)
+    nrm = np.full_like(tool, np.nan)
+    dev = np.full(tool.shape[0], np.nan)
+    if not np.any(ok):
+        return foot, dev, nrm
+    t_ok = tool[ok]
+    s_best = s_ref[ok].copy()
     half = 5e-3
     # three nested grid searches: 50 um, then 0.5 um, then 5 nm spacing along the path
     for _ in range(3):
         offs = np.linspace(-half, half, 201)
         s_all = np.clip(s_best[:, None] + offs[None, :], 0.0, path.length)
         pts = path.point(s_all.ravel()).reshape(s_all.shape + (2,))
-        dist2 = np.sum((pts - tool[:, None, :]) ** 2, axis=2)
+        dist2 = np.sum((pts - t_ok[:, None, :]) ** 2, axis=2)
         j = np.argmin(dist2, axis=1)
         s_best = s_all[np.arange(len(j)), j]
         half = 2.0 * half / 200
-    foot = path.point(s_best)
-    nrm = path.normal(s_best)
-    sign = np.sign(np.sum((tool - foot) * nrm, axis=1))
+    f_ok = path.point(s_best)
+    n_ok = path.normal(s_best)
+    sign = np.sign(np.sum((t_ok - f_ok) * n_ok, axis=1))
     sign[sign == 0] = 1.0
-    dev = sign * np.asarray(path.distance(tool), float)
+    foot[ok], nrm[ok] = f_ok, n_ok
+    dev[ok] = sign * np.asarray(path.distance(t_ok), float)
     return foot, dev, nrm
+
+
+def _worst(x: Any, default: float = 0.0) -> float:
+    """``max |x|`` over the finite entries (a diverged run still gets its FAIL report drawn)."""
+    a = np.abs(np.asarray(x, float)).ravel()
+    a = a[np.isfinite(a)]
+    return float(np.max(a)) if a.size else default
 
 
 def _arcs(path) -> list:
@@ -265,7 +284,7 @@ def _plot_path(cert) -> tuple[str, str, Any]:
     res, traj = cert.result, cert.traj
     path = traj.path
     foot, dev, nrm = _signed_deviation(path, res.tool, np.asarray(traj.s))
-    worst = float(np.max(np.abs(dev))) if dev.size else 0.0
+    worst = _worst(dev)
     lo, hi = path.bounding_box()
     size = float(np.max(np.asarray(hi) - np.asarray(lo)))
     # magnify so that the worst deviation shows as ~4 % of the path's extent, in a round factor
@@ -312,7 +331,7 @@ def _plot_ballbar(cert) -> tuple[str, str, Any] | None:
     dr_um = (np.hypot(rel[:, 0], rel[:, 1]) - arc.radius) / UM
     B = cert.bound / UM
     eps = cert.scenario.tolerance.eps_c / UM
-    lim = 1.3 * max(B, float(np.max(np.abs(dr_um))) if dr_um.size else 0.0)
+    lim = 1.3 * max(B, _worst(dr_um))
     show_eps = eps <= lim
     fig = _new_figure(6.0, 6.0)
     ax = fig.add_subplot(projection="polar")
@@ -331,7 +350,7 @@ def _plot_ballbar(cert) -> tuple[str, str, Any] | None:
     ax.set_rlabel_position(100)
     ax.tick_params(labelsize=7)
     ax.legend(loc="lower left", bbox_to_anchor=(-0.12, -0.12), fontsize=7)
-    worst = float(np.max(np.abs(dr_um))) if dr_um.size else float("nan")
+    worst = _worst(dr_um, float("nan"))
     cap = (f"Ballbar-style polar plot (as in García-Herreros et al. Fig. 7) of the radial "
            f"deviation |p - c| - rho on the circle (rho = {arc.radius * 1e3:g} mm): the radial "
            f"axis is the deviation in µm (0 = nominal circle, outward positive), not to scale "
@@ -357,7 +376,7 @@ def _plot_errors(cert) -> tuple[str, str, Any]:
     for ax, (sig, cb, eps, lab) in zip(axs, rows, strict=True):
         sig_um = np.asarray(sig, float) / UM
         ax.plot(t, sig_um, color="C0", lw=0.9, label="achieved")
-        lim = 1.3 * max(cb / UM, float(np.nanmax(np.abs(sig_um))) if sig_um.size else 0.0)
+        lim = 1.3 * max(cb / UM, _worst(sig_um))
         one_sided = lab.startswith("contour")
         signs = (1.0,) if one_sided else (1.0, -1.0)
         for sgn in signs:
@@ -391,7 +410,7 @@ def _plot_theta(cert) -> tuple[str, str, Any]:
         ax.axhline(sgn * b.theta / UM, color="C2", ls="--", lw=0.9,
                    label="certified bound" if sgn > 0 else None)
     if tmax:
-        lim = max(float(np.max(np.abs(res.q[:, 2]))), b.theta) * 1.6 / UM
+        lim = max(_worst(res.q[:, 2]), b.theta) * 1.6 / UM
         if tmax / UM <= lim:
             for sgn in (1.0, -1.0):
                 ax.axhline(sgn * tmax / UM, color="C1", ls=":", lw=0.9,

@@ -485,3 +485,31 @@ def test_plotted_states_are_the_sets_coordinates(cert):
         assert np.max(viol) <= 0.0, (ax.problem.axis, float(np.max(viol)))
         # and the check is not vacuous: the run uses a real part of the set
         assert np.max(z[:-1] @ A.T - b) > -0.9 * np.max(np.abs(b))
+
+
+def test_a_diverged_run_still_gets_its_fail_report(cert, tmp_path):
+    """Non-finite samples (a run that blew up half-way) must not stop the FAIL report: the JSON
+    carries null where a number is undefined, and the plots draw the finite part."""
+    r = cert.result
+    k0 = len(r.t) // 2
+
+    def blow(a):
+        a = np.array(a, float, copy=True)
+        a[k0:] = np.nan
+        return a
+
+    res = dataclasses.replace(r, q=blow(r.q), qd=blow(r.qd), tool=blow(r.tool), e_x=blow(r.e_x),
+                              e_y=blow(r.e_y), contour=blow(r.contour),
+                              u_applied=blow(r.u_applied))
+    verdict, reasons = judge(cert.pair, res, cert.scenario, cert.bound)
+    assert verdict == "FAIL"
+    bad = dataclasses.replace(cert, result=res, verdict=verdict, reasons=reasons)
+    bad.runs = {"mpc": res}
+    html_path, json_path = report.write_report(bad, tmp_path / "out")
+    def no_nan(tok):
+        raise AssertionError(f"non-JSON literal {tok} in summary.json")
+
+    d = json.loads(json_path.read_text(), parse_constant=no_nan)
+    report.validate_summary(d)
+    assert d["verdict"] == "FAIL" and d["achieved"]["max_contour_error_m"] is None
+    assert 'data-verdict="FAIL"' in html_path.read_text()
