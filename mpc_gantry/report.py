@@ -608,7 +608,7 @@ padding-bottom:3px;margin-top:30px}h3{font-size:14px;margin:16px 0 6px}
 .verdict.pass{background:#e9f7ee;border-color:#2e8b57}.verdict.fail{background:#fdecec;
 border-color:#c62828}.verdict .word{font-size:26px;font-weight:700;letter-spacing:1px}
 .verdict.pass .word{color:#1e6b40}.verdict.fail .word{color:#b71c1c}
-.verdict ul{margin:6px 0 0 0;padding-left:20px}
+.verdict ul{margin:6px 0 0 0;padding-left:20px}.verdict table{background:#fff;font-size:14px}
 table{border-collapse:collapse;margin:6px 0 10px;font-size:13px}
 th,td{border:1px solid #d5dbe1;padding:3px 8px;text-align:left;vertical-align:top}
 th{background:#f1f4f7;font-weight:600}td.num{text-align:right;font-variant-numeric:tabular-nums}
@@ -689,12 +689,23 @@ def _section_header(cert, s: dict) -> str:
     cls = "pass" if word == "PASS" else "fail"
     if word == "PASS":
         bnd = s["bounds"]["certified_contour_bound_m"]
-        head = (f"The cut keeps the contour error within <b>{_num(bnd, 1e3)} mm</b> (tolerance "
-                f"{_num(sc.tolerance.eps_c, 1e3)} mm). Every link of the argument was checked:")
+        head = (f"The cut is certified to keep the contour error within <b>{_num(bnd, 1e3)} mm"
+                f"</b> (tolerance {_num(sc.tolerance.eps_c, 1e3)} mm) for every disturbance in "
+                "the sets W below. Every link of the argument was checked:")
     else:
         head = ("<b>This cut is NOT certified.</b> The following links of the argument failed "
                 "(any one of them voids the guarantee):")
     reasons = "".join(f"<li>{_e(r)}</li>" for r in s["reasons"])
+    b, a = s["bounds"], s["achieved"]
+    util = s["disturbance"].get("max_utilisation")
+    strip = _table(
+        ["tolerance eps_c", "certified contour bound", "achieved max contour error",
+         "worst use of W"],
+        [[f"{_num(b['eps_c_m'], 1e3)} mm", f"{_num(b['certified_contour_bound_m'], 1e3)} mm",
+          f"{_num(a['max_contour_error_m'], 1e3)} mm",
+          f"{_num(util, 100, '.3g')} %" if util is not None else "n/a"]],
+        (0, 1, 2, 3),
+    )
     h1 = ("Contour-tolerance certificate" if word == "PASS"
           else "Contour-tolerance check: NOT CERTIFIED")
     return (
@@ -703,7 +714,7 @@ def _section_header(cert, s: dict) -> str:
         f" · mpc-gantry {_e(s.get('toolbox_version', ''))} · summary schema "
         f"{_e(s['schema_version'])}</p>"
         f'<div class="verdict {cls}" id="verdict" data-verdict="{_e(word)}">'
-        f'<div class="word">{_e(word)}</div><div>{head}</div><ul>{reasons}</ul></div>'
+        f'<div class="word">{_e(word)}</div>{strip}<div>{head}</div><ul>{reasons}</ul></div>'
     )
 
 
