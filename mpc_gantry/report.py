@@ -210,16 +210,9 @@ def _signed_deviation(path, tool: np.ndarray, s_ref: np.ndarray) -> tuple[np.nda
         return foot, dev, nrm
     t_ok = tool[ok]
     s_best = s_ref[ok].copy()
-    half = 5e-3
-    # three nested grid searches: 50 um, then 0.5 um, then 5 nm spacing along the path
-    for _ in range(3):
-        offs = np.linspace(-half, half, 201)
-        s_all = np.clip(s_best[:, None] + offs[None, :], 0.0, path.length)
-        pts = path.point(s_all.ravel()).reshape(s_all.shape + (2,))
-        dist2 = np.sum((pts - t_ok[:, None, :]) ** 2, axis=2)
-        j = np.argmin(dist2, axis=1)
-        s_best = s_all[np.arange(len(j)), j]
-        half = 2.0 * half / 200
+    for i0 in range(0, len(s_best), 2000):  # chunks keep memory flat on long paths
+        sl = slice(i0, i0 + 2000)
+        s_best[sl] = _foot_search(path, t_ok[sl], s_best[sl])
     f_ok = path.point(s_best)
     n_ok = path.normal(s_best)
     sign = np.sign(np.sum((t_ok - f_ok) * n_ok, axis=1))
@@ -227,6 +220,22 @@ def _signed_deviation(path, tool: np.ndarray, s_ref: np.ndarray) -> tuple[np.nda
     foot[ok], nrm[ok] = f_ok, n_ok
     dev[ok] = sign * np.asarray(path.distance(t_ok), float)
     return foot, dev, nrm
+
+
+def _foot_search(path, tool: np.ndarray, s0: np.ndarray) -> np.ndarray:
+    """Arc length of the nearest path point within 5 mm of ``s0``: three nested grid searches
+    (50 µm, then 0.5 µm, then 5 nm spacing along the path)."""
+    s_best = s0.copy()
+    half = 5e-3
+    for _ in range(3):
+        offs = np.linspace(-half, half, 201)
+        s_all = np.clip(s_best[:, None] + offs[None, :], 0.0, path.length)
+        pts = path.point(s_all.ravel()).reshape(s_all.shape + (2,))
+        dist2 = np.sum((pts - tool[:, None, :]) ** 2, axis=2)
+        j = np.argmin(dist2, axis=1)
+        s_best = s_all[np.arange(len(j)), j]
+        half = 2.0 * half / 200
+    return s_best
 
 
 def _worst(x: Any, default: float = 0.0) -> float:

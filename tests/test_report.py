@@ -447,7 +447,7 @@ def test_signed_deviation_on_a_circle():
 
     rho = 0.05
     path = GPath([Arc((0.0, 0.0), rho, 0.0, 2 * np.pi)])
-    phi = np.linspace(0.1, 6.0, 40)
+    phi = np.linspace(0.1, 6.0, 4500)  # more than one chunk of the foot search
     dr = 1e-4 * np.sin(3 * phi)  # known radial offsets
     tool = np.column_stack([(rho + dr) * np.cos(phi), (rho + dr) * np.sin(phi)])
     s_ref = rho * phi + 2e-4  # reference slightly ahead of the foot point
