@@ -380,6 +380,7 @@ def run_bank(directory: Path, steps: int, seed: int, table: list, results: dict)
     configs = (
         dict(), dict(later_mixed=True), dict(qp_backoff=1e-2), dict(later_rows="all"),
         dict(switching="update"), dict(osqp=eps3), dict(osqp=eps3, qp_backoff=1e-2),
+        dict(formulation="condensed"), dict(formulation="condensed", qp_backoff=1e-2),
     )  # fmt: skip
     for cfg in configs:
         st = MPCSettings(N=N, Q=Q, R=R, **cfg)
@@ -543,6 +544,7 @@ def main(argv: list[str] | None = None) -> int:
                     dict(later_rows="none", switching="update"),
                     dict(later_rows="none", osqp_bindings="wrapper"),
                     dict(later_rows="none", osqp=OSQPSettings(eps_abs=1e-3, eps_rel=1e-3)),
+                    dict(later_rows="none", formulation="condensed"),
                 ]
             for cfg in configs:
                 st = MPCSettings(N=N, **w, **cfg)

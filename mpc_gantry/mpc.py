@@ -228,6 +228,12 @@ class MPCSettings:
         "previous": OSQP's own warm start from the unshifted previous solution; "none": cold.
     switching : "instances" or "update"
         One OSQP instance per model, or one instance whose matrices are replaced on a switch.
+    formulation : "sparse" or "condensed"
+        "sparse": states and inputs are variables, dynamics are equality rows (the reference
+        build). "condensed": the states are eliminated (``z = S_x z0 + S_u U + S_a A``), leaving
+        the N*m inputs as variables, the input set as bounds and the step-1 and mixed rows on
+        u_0; the same optimum, a smaller and better-conditioned QP. Needs ``later_rows="none"``
+        and ``later_mixed=False`` (no row acts on a later state).
     osqp_bindings : "direct" or "wrapper"
         "direct" calls the compiled solver object that ``osqp.OSQP`` wraps (osqp 1.x), skipping
         the wrapper's per-call bookkeeping (derivative cache, info namespace, constant look-ups:
@@ -260,6 +266,7 @@ class MPCSettings:
     switching: Literal["instances", "update"] = "instances"
     qp_backoff: float = 0.0
     osqp_bindings: Literal["direct", "wrapper"] = "direct"
+    formulation: Literal["sparse", "condensed"] = "sparse"
     check_tol: float = 1e-9
     proj_margin: float = 1e-9
     osqp: OSQPSettings = field(default_factory=OSQPSettings)
@@ -463,6 +470,7 @@ class _Segment:
     Ax: NDArray | None = None
     l_base: NDArray | None = None
     u_base: NDArray | None = None
+    cond: dict | None = None  # condensed-form data (formulation="condensed")
 
 
 class _OSQPRunner:
@@ -563,6 +571,16 @@ class AxisMPC:
         self.N = N
         if st.warm_start not in ("shift", "previous", "none"):
             raise InputError("settings.warm_start", st.warm_start, '"shift", "previous" or "none"')
+        if st.formulation not in ("sparse", "condensed"):
+            raise InputError("settings.formulation", st.formulation, '"sparse" or "condensed"')
+        if st.formulation == "condensed" and (
+            st.later_rows != "none" or st.later_mixed
+        ):
+            raise InputError(
+                "settings.formulation",
+                "condensed with later rows",
+                'formulation="condensed" with later_rows="none" and later_mixed=False',
+            )
         if st.osqp_bindings not in ("direct", "wrapper"):
             raise InputError("settings.osqp_bindings", st.osqp_bindings, '"direct" or "wrapper"')
         if st.switching not in ("instances", "update"):
@@ -668,7 +686,11 @@ class AxisMPC:
             for s in self._segs[:1]
         ]
         self._u_filter = SafetyFilter(U_only[0], st.check_tol, st.proj_margin)
-        self._build()
+        self._condensed = st.formulation == "condensed"
+        if self._condensed:
+            self._build_condensed()
+        else:
+            self._build()
         self.reset()
 
     # -----------------------------------------------------------------------------------------
@@ -830,6 +852,110 @@ class AxisMPC:
         # Views used every step.
         self._EaT = [np.asarray(s.model.E_a, float).reshape(n, p).T.copy() for s in segs]
         self._FT = [np.asarray(s.model.F, float) for s in segs]
+        self._setup_solvers(q)
+
+    def _build_condensed(self) -> None:
+        """States eliminated: variables U = (u_0..u_{N-1}); rows: step-1 and step-0 mixed rows
+        on u_0, then the input set at every step (bounds when U is a box)."""
+        st = self.settings
+        n, m, p, N = self.n, self.m, self.p, self.N
+        segs = self._segs
+        cs = st.constrain_sets
+        box = _is_box(self.U_A, self.U_b)
+        self._U_box = box
+        k_P = segs[0].A_n.shape[0] if cs else 0
+        has_Y = cs and segs[0].Y_full is not None
+        k_Y = segs[0].Y_full.shape[0] if has_Y else 0
+        k_U = m if box is not None else self.U_A.shape[0]
+        nx = N * m
+        r_s1, r_y0, r_u = 0, k_P, k_P + k_Y
+        n_con = r_u + N * k_U
+        self._layout = dict(
+            nx=nx, nb=m, n_con=n_con, r_s1=r_s1, r_y0=r_y0, r_u=r_u, k_U=k_U, k_P=k_P, k_Y=k_Y,
+            k_sel=0, n_sP=0, n_sY=0,
+        )  # fmt: skip
+        Rb = np.kron(np.eye(N), self.R)
+        if self.Rd is not None:
+            Dl = np.eye(N) - np.eye(N, k=-1)
+            Rb = Rb + np.kron(Dl.T @ Dl, self.Rd)
+        mats = []
+        for seg in segs:
+            F = np.asarray(seg.model.F, float)
+            G = np.asarray(seg.model.G, float).reshape(n, m)
+            Ea = np.asarray(seg.model.E_a, float).reshape(n, p)
+            Hq = seg.model.H.T @ self.Q @ seg.model.H
+            Fp = [np.eye(n)]
+            for _ in range(N):
+                Fp.append(F @ Fp[-1])
+            Sx = np.vstack(Fp[1:])
+            Su = np.zeros((N * n, N * m))
+            Sa = np.zeros((N * n, N * p))
+            for i in range(1, N + 1):
+                for j in range(i):
+                    Su[(i - 1) * n : i * n, j * m : (j + 1) * m] = Fp[i - 1 - j] @ G
+                    Sa[(i - 1) * n : i * n, j * p : (j + 1) * p] = Fp[i - 1 - j] @ Ea
+            QS = np.kron(np.eye(N), Hq) @ Su
+            Hc = 2.0 * (Su.T @ QS + Rb)
+            Hc = 0.5 * (Hc + Hc.T)
+            seg.cond = dict(
+                fx=2.0 * QS.T @ Sx, fa=2.0 * QS.T @ Sa, Sx=Sx, Su=Su, Sa=Sa,
+                AF=seg.A_n @ F if cs else None, AEa=seg.A_n @ Ea if cs else None,
+                AG=seg.A_n @ G if cs else None, H=Hc,
+            )  # fmt: skip
+            mats.append(seg.cond)
+        full_m = np.ones((nx, nx), bool)
+        mAG = np.zeros((k_P, m), bool)
+        for c in mats:
+            if cs:
+                mAG |= np.abs(c["AG"]) > 0
+        mYu = None
+        if has_Y:
+            mYu = np.zeros((k_Y, m), bool)
+            for sg in segs:
+                mYu |= np.abs(sg.Y_full[:, n : n + m]) > 0
+        for si, seg in enumerate(segs):
+            c = seg.cond
+            Pt = _Triplets()
+            Pt.add(c["H"], full_m, 0, 0, upper_only=True)
+            Pm, _ = Pt.csc((nx, nx))
+            At = _Triplets()
+            if cs:
+                At.add(c["AG"], mAG, r_s1, 0)
+            if has_Y:
+                At.add(seg.Y_full[:, n : n + m], mYu, r_y0, 0)
+            for i in range(N):
+                if box is not None:
+                    At.add(np.eye(m), np.eye(m, dtype=bool), r_u + i * k_U, i * m)
+                else:
+                    At.add(self.U_A, np.abs(self.U_A) > 0, r_u + i * k_U, i * m)
+            Am, _ = At.csc((n_con, nx))
+            lo = np.full(n_con, -OSQP_INF)
+            hi = np.full(n_con, OSQP_INF)
+            for i in range(N):
+                sl = slice(r_u + i * k_U, r_u + (i + 1) * k_U)
+                if box is not None:
+                    lo[sl], hi[sl] = box
+                else:
+                    hi[sl] = self.U_b
+            seg.Px, seg.Ax = Pm.data.copy(), Am.data.copy()
+            seg.l_base, seg.u_base = lo, hi
+            if si == 0:
+                self._P0, self._A0 = Pm, Am
+        self._q = np.zeros(nx)
+        self._u0 = slice(0, m)
+        src_x = np.arange(nx)
+        src_x[: (N - 1) * m] = np.arange(m, N * m)
+        src_y = np.arange(n_con)
+        for j in range(N - 1):
+            src_y[r_u + j * k_U : r_u + (j + 1) * k_U] = np.arange(
+                r_u + (j + 1) * k_U, r_u + (j + 2) * k_U
+            )
+        self._src_x, self._src_y = src_x, src_y
+        self._setup_solvers(self._q)
+
+    def _setup_solvers(self, q: NDArray) -> None:
+        st = self.settings
+        segs = self._segs
         kw = st.osqp.as_kwargs()
         if st.warm_start == "none":
             kw["warm_starting"] = False
@@ -870,6 +996,26 @@ class AxisMPC:
         self._u_prev = (
             np.zeros(self.m) if u_prev is None else np.asarray(u_prev, float).reshape(self.m)
         )
+
+    def _vectors_condensed(
+        self, s: int, z0: NDArray, a: NDArray, u_prev: NDArray
+    ) -> tuple[NDArray, NDArray, NDArray]:
+        lay = self._layout
+        seg = self._segs[s]
+        c = seg.cond
+        n = self.n
+        lo = self._lo[s]
+        hi = self._hi[s]
+        k_P, k_Y = lay["k_P"], lay["k_Y"]
+        if k_P:
+            hi[:k_P] = seg.b1 - self.settings.qp_backoff - c["AF"] @ z0 - c["AEa"] @ a[0]
+        if k_Y:
+            Yf = seg.Y_full
+            hi[k_P : k_P + k_Y] = seg.Y_b - Yf[:, :n] @ z0 - Yf[:, n + self.m :] @ a[0]
+        q = c["fx"] @ z0 + c["fa"] @ a.reshape(-1)
+        if self.Rd is not None:
+            q[self._u0] -= 2.0 * self.Rd @ u_prev
+        return lo, hi, q
 
     def _vectors(self, s: int, z0: NDArray, a: NDArray) -> tuple[NDArray, NDArray]:
         lay = self._layout
@@ -917,11 +1063,14 @@ class AxisMPC:
     ) -> QPData:
         """The exact QP the OSQP instance solves at this step, for use with other solvers."""
         z0, a, s = self._check_inputs(z0, a_preview, segment)
-        lo, hi = (v.copy() for v in self._vectors(s, z0, a))
-        q = self._q.copy()
         up = self._u_prev if u_prev is None else np.asarray(u_prev, float).reshape(self.m)
-        if self.Rd is not None:
-            q[self._u0] = -2.0 * self.Rd @ up
+        if self._condensed:
+            lo, hi, q = (v.copy() for v in self._vectors_condensed(s, z0, a, up))
+        else:
+            lo, hi = (v.copy() for v in self._vectors(s, z0, a))
+            q = self._q.copy()
+            if self.Rd is not None:
+                q[self._u0] = -2.0 * self.Rd @ up
         seg = self._segs[s]
         Pm = sp.csc_matrix((seg.Px, self._P0.indices, self._P0.indptr), shape=self._P0.shape)
         Am = sp.csc_matrix((seg.Ax, self._A0.indices, self._A0.indptr), shape=self._A0.shape)
@@ -973,11 +1122,14 @@ class AxisMPC:
         if st.switching == "update" and self._loaded != s:
             runner.update_mat(seg.Px, seg.Ax)
             self._loaded = s
-        lo, hi = self._vectors(s, z0, a)
-        q = None
-        if self.Rd is not None:
-            q = self._q.copy()
-            q[self._u0] = -2.0 * self.Rd @ self._u_prev
+        if self._condensed:
+            lo, hi, q = self._vectors_condensed(s, z0, a, self._u_prev)
+        else:
+            lo, hi = self._vectors(s, z0, a)
+            q = None
+            if self.Rd is not None:
+                q = self._q.copy()
+                q[self._u0] = -2.0 * self.Rd @ self._u_prev
         runner.update_vec(q, lo, hi)
         switched = self._seg_prev is not None and self._seg_prev != s
         if self._x_prev is not None:
@@ -988,11 +1140,17 @@ class AxisMPC:
         status_val, status, iters, x_sol, y_sol, solve_time = runner.solve()
         x = np.array(x_sol, dtype=float, copy=True)
         usable = status_val in _USABLE and bool(np.all(np.isfinite(x)))
-        nb = m + n
+        nb = m if self._condensed else m + n
         if usable:
             y = np.array(y_sol, dtype=float, copy=True)
-            u_plan = x[: N * nb].reshape(N, nb)[:, :m].copy()
-            z_pred = np.vstack([z0, x[: N * nb].reshape(N, nb)[:, m:]])
+            if self._condensed:
+                c = seg.cond
+                u_plan = x.reshape(N, m).copy()
+                zs = c["Sx"] @ z0 + c["Su"] @ x + c["Sa"] @ a.reshape(-1)
+                z_pred = np.vstack([z0, zs.reshape(N, n)])
+            else:
+                u_plan = x[: N * nb].reshape(N, nb)[:, :m].copy()
+                z_pred = np.vstack([z0, x[: N * nb].reshape(N, nb)[:, m:]])
             u_sol = u_plan[0].copy()
             u_ref: NDArray | None = u_sol
         else:
@@ -1074,7 +1232,7 @@ class ClarabelQP:
         A = d.A.tocsr()
         Ac = sp.vstack([A[self._eq], A[self._up], -A[self._lo]]).tocsc()
         b = self._b(lo, hi)
-        cones = [clarabel.ZeroConeT(self._eq.size)]
+        cones = [clarabel.ZeroConeT(self._eq.size)] if self._eq.size else []
         if self._up.size + self._lo.size:
             cones.append(clarabel.NonnegativeConeT(self._up.size + self._lo.size))
         st = clarabel.DefaultSettings()

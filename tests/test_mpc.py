@@ -534,6 +534,58 @@ def test_cvxpy_formulation_is_the_same_qp(head):
         np.testing.assert_allclose(x[0], u_cv[0, 0], atol=1e-6)
 
 
+@pytest.mark.parametrize("which", ["head", "beam"])
+def test_condensed_formulation_has_the_same_optimum(which, request):
+    pb: Problem = request.getfixturevalue(which)
+    N = 8
+    Y = None
+    if which == "head":  # exercise Rd and mixed rows too
+        Y = MixedConstraints(
+            Y_z=np.array([[0.0, -0.002, 0.0]]), Y_u=np.array([[1.0]]), Y_a=np.zeros((1, 1)),
+            Y_b=np.array([9.5]),
+        )  # fmt: skip
+    kw = dict(N=N, Q=1.0, R=0.1, Rd=0.5 if which == "head" else None)
+    tight = OSQPSettings(eps_abs=1e-6, eps_rel=1e-6, polishing=True, max_iter=20000)
+    sparse = AxisMPC(pb.model, (pb.A, pb.b), pb.C, pb.U, MPCSettings(**kw), Y=Y)
+    cond = AxisMPC(
+        pb.model, (pb.A, pb.b), pb.C, pb.U,
+        MPCSettings(formulation="condensed", osqp=tight, **kw), Y=Y,
+    )  # fmt: skip
+    assert cond._layout["nx"] == N * pb.m  # only the inputs are variables
+    cl_s, cl_c = ClarabelQP(sparse), ClarabelQP(cond)
+    rng = np.random.default_rng(26)
+    for _ in range(12):
+        z0 = pb.sample(rng) * 0.9
+        a = pb.a_preview(rng, N)
+        up = rng.uniform(-3, 3, size=pb.m)
+        xs, st_s, _, _ = cl_s.solve(z0, a, u_prev=up)
+        xc, st_c, _, _ = cl_c.solve(z0, a, u_prev=up)
+        assert st_s == st_c == "Solved"
+        np.testing.assert_allclose(xc[: N * pb.m].reshape(N, pb.m)[0], xs[: pb.m], atol=1e-6)
+        cond.reset(u_prev=up)
+        r = cond.step(z0, a)
+        assert r.status == "solved"
+        np.testing.assert_allclose(r.u_solver, xs[: pb.m], atol=1e-4)
+        assert pb.step1_slack(z0, r.u, a[0]) >= -1e-9
+        # The reported plan is consistent with the model.
+        z1 = pb.mod["F"] @ z0 + pb.mod["G"] @ r.u_plan[0] + pb.mod["E_a"] @ a[0]
+        np.testing.assert_allclose(r.z_pred[1], z1, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("which", ["head", "beam"])
+def test_condensed_closed_loop_at_the_boundary_stays_in_set(which, request):
+    pb: Problem = request.getfixturevalue(which)
+    N = 10
+    steps = 600
+    ar = reference_accel(steps + N, 5.0, 500.0, 1.5)
+    a = ar[:, None] if which == "head" else np.column_stack(
+        [ar, 100.0 * np.sin(np.arange(steps + N) / 37.0)]
+    )  # fmt: skip
+    mpc = pb.mpc(N=N, formulation="condensed", **REGIMES["boundary"])
+    st = _closed_loop(pb, mpc, a, steps, seed=27)
+    assert st["left"] == 0 and st["recovery"] == 0 and st["fallback"] == 0
+
+
 # ---------------------------------------------------------------------------------------------
 # closed loop
 # ---------------------------------------------------------------------------------------------
@@ -645,7 +697,8 @@ def test_qp_backoff_reduces_corrections_without_loosening_the_check(head):
 # ---------------------------------------------------------------------------------------------
 
 
-def test_switching_instances_and_update_agree(beam):
+@pytest.mark.parametrize("formulation", ["sparse", "condensed"])
+def test_switching_instances_and_update_agree(beam, formulation):
     xs = (-0.05, 0.0, 0.05)
     mods = [beam_standin(x) for x in xs]
     models = [
@@ -655,10 +708,12 @@ def test_switching_instances_and_update_agree(beam):
         for m in mods
     ]
     N = 8
-    tight = OSQPSettings(eps_abs=1e-6, eps_rel=1e-6, polishing=True, max_iter=20000)
+    # eps 1e-7: at an unconstrained optimum the condensed QP's large linear term (S_x z0) makes
+    # the relative residual test loose (1e-6 stopped 1.5e-3 A from the optimum; 1e-7: 7e-6 A).
+    tight = OSQPSettings(eps_abs=1e-7, eps_rel=1e-7, polishing=True, max_iter=20000)
     mk = lambda mode: AxisMPC(  # noqa: E731
         models, (beam.A, beam.b), beam.C, beam.U,
-        MPCSettings(N=N, Q=1.0, R=0.1, switching=mode, osqp=tight),
+        MPCSettings(N=N, Q=1.0, R=0.1, switching=mode, osqp=tight, formulation=formulation),
     )  # fmt: skip
     inst, upd = mk("instances"), mk("update")
     assert len(inst._solvers) == 3 and len(upd._solvers) == 1
@@ -726,6 +781,8 @@ def test_bad_input_raises_input_error(head):
         head.mpc(N=5, Q=np.eye(2))
     with pytest.raises(InputError, match="later_rows"):
         head.mpc(N=5, later_rows=(0, 99))
+    with pytest.raises(InputError, match="formulation"):
+        head.mpc(N=5, formulation="condensed", later_rows="all")
     with pytest.raises(InputError, match="warm_start"):
         head.mpc(N=5, warm_start="sometimes")
     bad_C = (np.array([[0.0, 1.0, 0.0]]), np.array([1.0]))  # x_dot depends on the input
