@@ -15,9 +15,14 @@ The HTML opens offline: CSS inline, plots as base64 PNG, no external script or f
 inline script marks ``<body>`` with the number of plots the browser decoded (``data-plots-loaded``)
 so that a headless browser can check that every plot rendered.
 
-Computation is kept apart from drawing: ``_*_data`` helpers compute what a plot shows (set
-projections by support-function LPs, signed contour deviation), ``_plot_*`` functions draw it with
-matplotlib's object API on the Agg canvas (no pyplot state).
+Computation is kept apart from drawing: :func:`_support_points` (set projections and slices by
+support-function LPs), :func:`_signed_deviation` (foot points and signed contour deviation) and
+:func:`_reduced_trajectories` (closed-loop states in the sets' coordinates) compute what a plot
+shows; the ``_plot_*`` functions draw it with matplotlib's object API on the Agg canvas (no pyplot
+state); :data:`PLOTS` lists them with their ids.
+
+Public API: :func:`write_report`, :func:`validate_summary`, :func:`load_schema`,
+:func:`make_plots`, :func:`render_html`, :class:`Plot`.
 """
 
 from __future__ import annotations
@@ -39,11 +44,13 @@ from typing import Any
 import numpy as np
 
 from mpc_gantry.errors import InputError
+from mpc_gantry.models import MM_S, UM
+
+__all__ = ["PLOTS", "Plot", "load_schema", "make_plots", "render_html", "validate_summary",
+           "write_report"]
 
 REPORT_FILES = ("report.html", "summary.json")
 SCHEMA_FILE = "summary.schema.json"
-UM = 1e-6  # m per scaled length unit of the set coordinates
-MM_S = 1e-3  # m/s per scaled velocity unit
 
 
 # ---- summary.json and its schema ---------------------------------------------------------------
