@@ -36,6 +36,9 @@ Differences from Y(22)/(24), decided here (see ``docs/mpc.md``):
   rows exactly and projects if needed; a failed solve falls back to the projection of the previous
   plan's next input.
 
+With ``formulation="condensed"`` (optional) the states are eliminated and only u_0..u_{N-1}
+remain as variables (same optimum; needs no rows on later states).
+
 Only vectors (``l``, ``u``, ``q``) change from step to step. Segment switching is either one OSQP
 instance per segment (``switching="instances"``) or one instance whose matrix values are replaced
 on a switch (``switching="update"``; same sparsity pattern, the union over the segments). See
