@@ -1,11 +1,11 @@
 """Benchmark of the RCI set algorithms on the stand-in head (3 states) and beam (5 states) problems.
 
-Runs, in one process and side by side: (a) ``max_rci`` (outside-in), (b) ``rpi_inner`` (closed-loop
-RPI), (c) ``grow_rci`` (inside-out from (b)), and a plain projection-based outside-in iteration
-without the shortcuts (one projection per known-input vertex, no pruning relative to C ∩ P during
-the projection, no simplification relative to C), each with a wall-time cap. Every returned set
-that claims RCI is checked by the independent verifier. Prints a table and writes JSON to
-``benchmarks/results/bench_sets.json``.
+Runs, in one process and side by side: (a) ``max_rci`` (outside-in), (b) ``rpi_inner``
+(closed-loop RPI), (c) ``grow_rci`` (inside-out from (b); exact and with a fixed template), and a
+plain projection-based outside-in iteration without the shortcuts (one projection per known-input
+vertex, no pruning relative to C ∩ P during the projection, no simplification relative to C),
+each with a wall-time cap. Every returned set that claims RCI is checked by the independent
+verifier. Prints a table and writes JSON to ``benchmarks/results/bench_sets.json``.
 
 Usage: ``python benchmarks/bench_sets.py [--cap SECONDS] [--repeat N]``
 """
@@ -115,6 +115,11 @@ def run(cap_s: float, repeat: int) -> list[dict]:
             if c is not None:
                 rows.append(_row(name, "(c) grow_rci from (b)", c.status, c.iterations,
                                  c.facets, c.wall_time_s, c.P, C, model, S, c.rci))
+            ct = (grow_rci(model, S, b, max_iter=50, time_budget_s=cap_s, template=True)
+                  if b.rci else None)
+            if ct is not None:
+                rows.append(_row(name, "(c') grow_rci template", ct.status, ct.iterations,
+                                 ct.facets, ct.wall_time_s, ct.P, C, model, S, ct.rci))
             a = max_rci(model, S, C, time_budget_s=cap_s)
             rows.append(_row(name, "(a) max_rci", a.status, a.iterations, a.facets,
                              a.wall_time_s, a.P, C, model, S, a.rci))

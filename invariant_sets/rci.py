@@ -479,6 +479,7 @@ def grow_rci(
     time_budget_s: float | None = None,
     facet_cap: int | None = None,
     method: str = "auto",
+    template: bool = False,
 ) -> RCIResult:
     """Grow an RCI set from the inside out: ``K <- S ∩ Pre_box(K ⊖ margin)``, stoppable any time.
 
@@ -512,6 +513,14 @@ def grow_rci(
         Built-in certification margin.
     method : str
         Projection method for :func:`pre_box`.
+    template : bool
+        Keep the seed's facet normals fixed (facet growth in check): each step moves the rows
+        of ``K = {A z <= b}`` outward, ``b <- b + t``, as far as ``C ∩ K ⊆ S ∩ Pre_box(K_old)``
+        allows (bisection on a common ``t`` for the rows not yet blocked, rows that block are
+        frozen, a few rounds). Then ``K_old ⊆ K`` on the whole space, so every ``z ∈ C ∩ K`` has
+        an input with ``z+ ∈ K_old ⊆ K``: each iterate is RCI by construction, with or without
+        ``C`` (and is still checked). The limit is the largest such template set, not the
+        maximal RCI set, but every ``Pre`` starts from the seed's few facets.
     """
     t0 = time.perf_counter()
     deadline = None if time_budget_s is None else t0 + time_budget_s
@@ -548,11 +557,21 @@ def grow_rci(
                            f"time budget {time_budget_s} s reached in iteration {it}; returning "
                            f"the last certified iterate ({best_it})", it - 1, facets, t0,
                            "grow_rci", info)
-        K_new = S.intersect(Q).minimal(context=C)
+        if template:
+            target = S.intersect(Q).minimal(context=C)
+            K_new = _template_step(K, C, target)
+            if np.max(K_new.b - K.b) <= 1e-6 * max(1.0, float(np.max(np.abs(K.b)))):
+                info["certified"].append(True)
+                return _result(best, C, "converged", True,
+                               f"template fixed point reached after {it} iterations",
+                               it, facets, t0, "grow_rci", info)
+        else:
+            K_new = S.intersect(Q).minimal(context=C)
         if K.intersect(C).contains_polytope(K_new.intersect(C)):
             info["certified"].append(True)
+            what = "template fixed point" if template else "fixed point (maximal RCI set)"
             return _result(best, C, "converged", True,
-                           f"fixed point reached after {it} iterations (maximal RCI set)",
+                           f"{what} reached after {it} iterations",
                            it, facets, t0, "grow_rci", info)
         K = K_new
         facets.append(K.n_facets)
@@ -572,6 +591,51 @@ def grow_rci(
     return _result(best, C, "stopped", True,
                    f"iteration cap {max_iter} reached; returning the last certified iterate "
                    f"({best_it})", max_iter, facets, t0, "grow_rci", info)
+
+
+def _template_step(K: Polytope, C: Polytope, target: Polytope, rounds: int = 4) -> Polytope:
+    """Move the rows of K outward (same normals) while C ∩ K stays inside ``target``."""
+    A = K.A
+    b = K.b.copy()
+    free = np.ones(A.shape[0], dtype=bool)
+    CA, Cb = C.A, C.b
+
+    def inside(bb: np.ndarray) -> bool:
+        X = Polytope(np.vstack([A, CA]), np.concatenate([bb, Cb]), n=K.n)
+        return _is_inside(X, target)
+
+    scale = max(1.0, float(np.max(np.abs(b))))
+    for _ in range(rounds):
+        if not np.any(free):
+            break
+        lo, hi = 0.0, scale
+        step = np.where(free, 1.0, 0.0)
+        if inside(b + hi * step):
+            lo = hi
+        else:
+            for _ in range(30):
+                mid = (lo + hi) / 2
+                if inside(b + mid * step):
+                    lo = mid
+                else:
+                    hi = mid
+                if hi - lo <= 1e-7 * scale:
+                    break
+        b = b + lo * step
+        # freeze the rows that block a further step: those active where C ∩ K touches target
+        X = Polytope(np.vstack([A, CA]), np.concatenate([b + (hi - lo + 1e-9) * step, Cb]),
+                     n=K.n)
+        h = X.support(target.A)
+        blocked = np.zeros(A.shape[0], dtype=bool)
+        for j in np.flatnonzero(h > target.b + REDUNDANCY_TOL):
+            res = solve_lp(target.A[j], X.A, X.b, maximize=True)
+            if res.status == "optimal":
+                act = np.abs(X.b[: A.shape[0]] - A @ res.x) <= 1e-7 * scale
+                blocked |= act
+        if not np.any(blocked & free):
+            break
+        free &= ~blocked
+    return Polytope(A, b, n=K.n)
 
 
 def _vertex_check(models: list[LinearSystem], K: Polytope, C: Polytope, slack: float) -> bool:

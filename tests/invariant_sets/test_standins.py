@@ -254,3 +254,16 @@ def test_head_mixed_constraint_acceleration_bound(head):
     free = max_rci(sys, S, C, max_iter=100)
     assert free.set.contains_polytope(res.set, tol=1e-6)
     assert not res.set.contains_polytope(free.set, tol=1e-6)
+
+
+def test_head_grow_template_keeps_facets(head, head_rpi):
+    """Template growth: same normals as the seed, every iterate verified, larger than the seed,
+    inside the maximal set."""
+    sys, S, C = head
+    g = grow_rci(sys, S, head_rpi, max_iter=30, template=True)
+    assert g.rci and g.status in ("converged", "stopped"), g.message
+    assert g.P.n_facets <= head_rpi.P.n_facets
+    v = _verify(g, sys, S)
+    assert v.passed, v.message
+    assert g.set.contains_polytope(head_rpi.set, tol=1e-6)
+    assert not head_rpi.set.contains_polytope(g.set, tol=1e-6)
