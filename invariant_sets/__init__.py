@@ -15,7 +15,8 @@ from .certificate import (
     save_certificate,
     write_bank,
 )
-from .polytope import Polytope
+from .mrpi import MRPIResult, mrpi_outer
+from .polytope import DeadlineExceeded, Polytope
 from .pre import pre_box
 from .rci import RCIResult, feedforward_gain, grow_rci, lqr_gain, max_rci, rpi_inner
 from .system import LinearSystem
@@ -23,6 +24,8 @@ from .verify import VerificationResult, verify_rci
 
 __all__ = [
     "CertificateError",
+    "DeadlineExceeded",
+    "MRPIResult",
     "LinearSystem",
     "Polytope",
     "RCIResult",
@@ -33,6 +36,7 @@ __all__ = [
     "load_certificate",
     "lqr_gain",
     "max_rci",
+    "mrpi_outer",
     "pre_box",
     "read_bank",
     "rpi_inner",
