@@ -106,6 +106,12 @@ def make_controller(name: str, scenario: Scenario, machine, pair=None):
     raise InputError("controller", name, f"one of {', '.join(CONTROLLERS)}")
 
 
+def _worst(x) -> float:
+    """Largest value, NaN if any entry is not finite (so that it can never pass a check)."""
+    x = np.asarray(x, float)
+    return float(np.max(x)) if x.size and np.all(np.isfinite(x)) else float("nan")
+
+
 def _stats(x: np.ndarray) -> dict:
     x = np.asarray(x, float)
     if x.size == 0:
@@ -179,9 +185,9 @@ class Certification:
             },
             "paper": sc.paper_result,
             "disturbance": {
-                "max_utilisation": float(max(np.max(log["util_x"]), np.max(log["util_y"]))),
-                "max_utilisation_x": float(np.max(log["util_x"])),
-                "max_utilisation_y": float(np.max(log["util_y"])),
+                "max_utilisation": _worst(np.concatenate([log["util_x"], log["util_y"]])),
+                "max_utilisation_x": _worst(log["util_x"]),
+                "max_utilisation_y": _worst(log["util_y"]),
                 "w_head_m_s2": pair.head.problem.info["w_head_m_s2"],
                 "w_beam_N_Nm": pair.beam.problem.info["w_box_N_Nm"],
             },
@@ -242,8 +248,10 @@ def judge(pair, res, scenario, bound: float) -> tuple[str, list[str]]:
     check(pair.bounds.ex <= tol.eps_x and pair.bounds.ey <= tol.eps_y,
           "certified per-axis bounds within eps_x, eps_y",
           "certified per-axis bounds exceed eps_x or eps_y")
-    ux, uy = float(np.max(log["util_x"])), float(np.max(log["util_y"]))
-    check(max(ux, uy) <= 1.0, f"realised disturbance inside W (worst {max(ux, uy):.1%})",
+    ux, uy = _worst(log["util_x"]), _worst(log["util_y"])
+    # NaN (a diverged or non-finite run) must fail: NaN compares False, and max() would hide it
+    inside = bool(np.isfinite(ux) and np.isfinite(uy) and ux <= 1.0 and uy <= 1.0)
+    check(inside, f"realised disturbance inside W (worst {max(ux, uy):.1%})",
           f"realised disturbance left W (head {ux:.1%}, beam {uy:.1%} of W): the guarantee "
           "does not cover this run")
     nx = int(np.sum(~np.asarray(log["in_set_x"], bool)))
