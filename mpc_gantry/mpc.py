@@ -1046,12 +1046,14 @@ class AxisMPC:
 
     def _check_inputs(self, z0: ArrayLike, a_preview: ArrayLike, segment: int) -> tuple:
         z0 = np.asarray(z0, dtype=float).reshape(-1)
-        if z0.size != self.n or not np.all(np.isfinite(z0)):
+        if z0.size != self.n or not np.isfinite(z0).all():
             raise InputError("z0", z0, f"a finite state vector of length {self.n}")
         a = np.asarray(a_preview, dtype=float)
         if a.ndim == 1 and self.p == 1:
             a = a.reshape(-1, 1)
-        if a.ndim != 2 or a.shape[1] != self.p or a.shape[0] < self.N or not np.all(np.isfinite(a)):
+        if a.ndim != 2 or a.shape[1] != self.p or a.shape[0] < self.N or not (
+            np.isfinite(a[: self.N]).all()
+        ):  # fmt: skip
             raise InputError(
                 "a_preview",
                 getattr(a, "shape", a_preview),
@@ -1083,7 +1085,7 @@ class AxisMPC:
         """Exact check that z0 is in C ∩ P (tolerance ``check_tol`` on normalised rows)."""
         z0 = np.asarray(z0, float).reshape(-1)
         M, c = self._in_rows[segment]
-        return bool(np.all(M @ z0 - c <= self.settings.check_tol))
+        return bool((M @ z0 - c).max() <= self.settings.check_tol)
 
     def safety_filter(self, segment: int = 0) -> SafetyFilter:
         """The exact step-1 filter of a model."""
