@@ -204,6 +204,18 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("scenario")
     t.add_argument("--rel-tol", type=float, default=0.05, help="relative bracket width")
     t.set_defaults(func=_cmd_tolerance)
+
+    # Subcommands that live with their own modules (campaign, identification).
+    import importlib
+
+    for mod in ("mpc_gantry.campaign", "mpc_gantry.identify"):
+        try:
+            module = importlib.import_module(mod)
+        except ModuleNotFoundError as exc:
+            if exc.name != mod:
+                raise
+            continue
+        module.register_cli(sub)
     return p
 
 
