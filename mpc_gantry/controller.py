@@ -59,8 +59,11 @@ class BoundedErrorMPC:
         # Weights: Q in 1/m^2 on errors in um -> Q * um^2; R in 1/A^2 unchanged.
         hx = np.array([[1.0, 0.0, 0.0]])
         hy = np.array([[1.0, 0.0, 0.0, 0.0, 0.0]])
-        set_x = MPCSettings(N=N, Q=mpc_spec.Q_x * UM**2, R=mpc_spec.R_x, constrain_sets=constrained)
-        set_y = MPCSettings(N=N, Q=mpc_spec.Q_y * UM**2, R=mpc_spec.R_y, constrain_sets=constrained)
+        # Condensed QP (inputs only): on the real bank it solved 2-3x faster than the sparse form
+        # and closer to Clarabel's optimum (docs/mpc.md); both are checked exactly afterwards.
+        common = {"N": N, "constrain_sets": constrained, "formulation": "condensed"}
+        set_x = MPCSettings(Q=mpc_spec.Q_x * UM**2, R=mpc_spec.R_x, **common)
+        set_y = MPCSettings(Q=mpc_spec.Q_y * UM**2, R=mpc_spec.R_y, **common)
         U_x = (np.array([[1.0], [-1.0]]), np.full(2, self.cp.ix_max))
         U_y = (np.vstack([np.eye(2), -np.eye(2)]), np.full(4, self.cp.iy_max))
         h, b = pair.head, pair.beam
