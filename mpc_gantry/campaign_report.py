@@ -1,0 +1,167 @@
+"""Campaign report: ``summary.json`` and a self-contained ``report.html`` (base64 PNG plots).
+
+Computation lives in :mod:`mpc_gantry.campaign` (:func:`~mpc_gantry.campaign.summarise`); this
+module only renders. Both files are written atomically (temp file in the same directory, fsync,
+``os.replace``).
+"""
+
+from __future__ import annotations
+
+import base64
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from mpc_gantry.report import _e, _jsonable, _new_figure, _num, _png, _table
+
+COVERAGE = (
+    "The guarantee covers a run when (a) its path lies inside the certified envelope (the "
+    "scenario's per-axis feed limits, which every generated trajectory obeys by construction, and "
+    "the head operating range of the beam sets), (b) the realised one-step disturbance of both "
+    "axes stayed inside the sets W the invariant sets were computed for (utilisation <= 1 at "
+    "every step), and (c) the feedback was the encoders' (no rejected measurement). It then "
+    "states that the states stay in their sets and the contour error stays within the certified "
+    "bound. It does not cover runs with a disturbance outside W (plant mismatch, delay or noise "
+    "beyond the budget), runs outside the envelope (reported, not counted), or faults the MPC "
+    "answers with a fallback or the recovery law; for those the report shows what happened. "
+    "A Monte-Carlo pass rate is evidence about the sampled variations, not a proof for others."
+)
+
+_CSS = """body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}
+table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #bbb;padding:3px 7px}
+td.num{text-align:right;font-family:monospace}.ok{color:#070}.bad{color:#b00;font-weight:bold}
+.box{border:2px solid #888;padding:.6em 1em;margin:1em 0}img{max-width:100%}"""
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _counted(records: list) -> list:
+    return [r for r in records if r.get("outcome") in ("certified", "held_uncovered",
+                                                       "broke_bound")]
+
+
+def _plot_ratio(records: list) -> bytes | None:
+    rs = [r for r in _counted(records) if r.get("ratio_to_bound") is not None
+          and math.isfinite(r["ratio_to_bound"])]
+    if not rs:
+        return None
+    fig = _new_figure(7.5, 3.4)
+    ax = fig.add_subplot(1, 2, 1)
+    ratio = np.array([r["ratio_to_bound"] for r in rs])
+    ax.hist(ratio, bins=min(30, max(5, len(ratio) // 2)), color="#4878a8")
+    ax.axvline(1.0, color="#b00", ls="--", label="certified bound")
+    ax.set_xlabel("worst contour error / certified bound [-]")
+    ax.set_ylabel("runs")
+    ax.legend(fontsize=8)
+    ax2 = fig.add_subplot(1, 2, 2)
+    util = np.array([r.get("max_utilisation") if r.get("max_utilisation") is not None
+                     else np.nan for r in rs])
+    col = ["#b00" if not r["bound_held"] else "#4878a8" for r in rs]
+    ax2.scatter(util, ratio, c=col, s=14)
+    ax2.axhline(1.0, color="#b00", ls="--")
+    ax2.axvline(1.0, color="#888", ls=":")
+    ax2.set_xlabel("worst utilisation of W [-]")
+    ax2.set_ylabel("error / bound [-]")
+    if np.nanmax(util) > 10:
+        ax2.set_xscale("log")
+    return _png(fig)
+
+
+def render_campaign_html(manifest: dict, summary: dict, records: list) -> str:
+    """The report page (self-contained)."""
+    s = summary
+    broke = s["outcomes"]["broke_bound"]
+    verdict = ("no counted run broke the certified bound" if broke == 0
+               else f"{broke} run(s) broke the certified bound")
+    rate = s["pass_rate"]
+    parts = [f"<h1>Robustness campaign: {_e(s['scenario'])}</h1>",
+             f'<div class="box"><b>{_e(verdict)}</b>; pass rate '
+             f"{'n/a' if rate is None else f'{rate:.1%}'} of {s['counted']} counted runs "
+             f"({s['finished']}/{s['runs']} finished). Certified bound of the scenario path "
+             f"{_num(manifest.get('bound_m'), 1e3)} mm.</div>"]
+    env = manifest["envelope"]
+    parts.append("<h2>Setup</h2>" + _table(None, [
+        ["machine (nominal, sets)", _e(manifest["machine"])],
+        ["design key", _e(manifest["design_key"][:16])],
+        ["set bank", _e(manifest["bank_origin"])],
+        ["head range of the beam sets [m]", _e(env["x_range_m"])],
+        ["feed limits v_max [m/s], a_max [m/s^2]", _e(f"{env['v_max_mps']}, {env['a_max_mps2']}")],
+        ["W head [m/s^2]", _e(manifest["w_head_m_s2"])],
+        ["W beam [N, N m]", _e(manifest["w_beam_N_Nm"])],
+        ["variation", _e(manifest["settings"]["variation"])],
+        ["root seed", _e(manifest["settings"]["seed"])],
+    ]))
+    parts.append("<h2>Outcomes</h2>" + _table(
+        ["outcome", "runs"], [[_e(k), str(v)] for k, v in s["outcomes"].items()], (1,)))
+    if s["causes"]:
+        parts.append("<h3>Causes the logs show (uncovered, broken and error runs)</h3>" + _table(
+            ["cause", "runs"], [[_e(k), str(v)] for k, v in s["causes"].items()], (1,)))
+    rb = s["ratio_to_bound"]
+    parts.append("<h2>Worst contour error against the bound</h2>" + _table(
+        ["median", "p90", "p99", "max"], [[_num(rb[k]) for k in ("median", "p90", "p99", "max")]],
+        (0, 1, 2, 3)))
+    png = _plot_ratio(records)
+    if png:
+        b64 = base64.b64encode(png).decode()
+        parts.append(f'<img alt="error/bound distribution" src="data:image/png;base64,{b64}">')
+    if s["broken_runs"]:
+        parts.append("<h2>Runs that broke the bound</h2>" + _table(
+            ["run", "worst error [mm]", "bound [mm]", "first step over", "causes (first step)"],
+            [[str(b["index"]), _num(b["max_contour_error_m"], 1e3), _num(b["bound_m"], 1e3),
+              _e(b["first_violation_step"]), _e(b["causes"])] for b in s["broken_runs"]],
+            (0, 1, 2, 3)))
+    rows = []
+    for r in records:
+        sp = r.get("spec", {})
+        rows.append([str(r["index"]), _e(r.get("outcome")), _e(sp.get("path_kind")),
+                     _num(sp.get("feed_mps")), _num(r.get("max_contour_error_m"), 1e3),
+                     _num(r.get("bound_m"), 1e3), _num(r.get("max_utilisation")),
+                     str(r.get("recovery", "")), str(r.get("solver_failures", "")),
+                     str(r.get("measurement_faults", "")),
+                     _e(r.get("error") or r.get("envelope", ""))])
+    parts.append("<h2>All runs</h2>" + _table(
+        ["run", "outcome", "path", "feed [m/s]", "worst [mm]", "bound [mm]", "max util W",
+         "recovery", "solver fail", "meas. faults", "note"], rows, (0, 3, 4, 5, 6, 7, 8, 9)))
+    if s["log"]:
+        parts.append("<h2>Campaign log</h2><ul>" + "".join(f"<li>{_e(x)}</li>" for x in s["log"])
+                     + "</ul>")
+    parts.append(f"<h2>What the guarantee covers</h2><p>{_e(COVERAGE)}</p>")
+    body = "\n".join(parts)
+    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>campaign "
+            f"{_e(s['scenario'])}</title><style>{_CSS}</style></head><body>{body}</body></html>")
+
+
+def write_campaign_report(res) -> tuple[Path, Path]:
+    """Write ``summary.json`` and ``report.html`` of a :class:`~mpc_gantry.campaign.CampaignResult`.
+
+    Returns
+    -------
+    (Path, Path)
+        The HTML and JSON paths.
+    """
+    import json
+
+    out = Path(res.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = res.summary()
+    summary["coverage"] = COVERAGE
+    js = out / "summary.json"
+    _write_atomic(js, json.dumps(_jsonable(summary), indent=1, allow_nan=False).encode())
+    html_path = out / "report.html"
+    _write_atomic(html_path, render_campaign_html(res.manifest, summary, res.records).encode())
+    return html_path, js
