@@ -562,7 +562,13 @@ class _Kicker:
 
 
 def _limit_iterations(mpc, steps: set[int]) -> None:
-    """Make the real OSQP solve run out of iterations (max_iter = 1) at ``steps``."""
+    """Make the real OSQP solve run out of iterations at ``steps``.
+
+    One iteration alone is not enough: warm-started from the shifted plan, OSQP often meets the
+    default tolerances after one step. With tolerances far below what one iteration reaches it
+    stops at ``max_iter`` with status "maximum iterations reached".
+    """
+    o = mpc.settings.osqp
     for runner in mpc._runners:
         orig = runner.solve
         counter = {"k": 0}
@@ -572,15 +578,45 @@ def _limit_iterations(mpc, steps: set[int]) -> None:
             counter["k"] += 1
             if k not in steps:
                 return orig()
-            runner.solver.update_settings(max_iter=1, check_termination=1)
+            runner.solver.update_settings(max_iter=1, check_termination=1, eps_abs=1e-14,
+                                          eps_rel=1e-14)
             try:
-                out = orig()
+                return orig()
             finally:
-                runner.solver.update_settings(max_iter=mpc.settings.osqp.max_iter,
-                                              check_termination=25)
-            return out
+                runner.solver.update_settings(max_iter=o.max_iter,
+                                              check_termination=o.check_termination,
+                                              eps_abs=o.eps_abs, eps_rel=o.eps_rel)
 
         runner.solve = solve
+
+
+class _KeepEvents:
+    """Controller adapter that carries the events of ``control()`` into ``observe()``.
+
+    :func:`~mpc_gantry.simulation.simulate` merges the two reports with ``{**info, **post}``,
+    so the ``events`` of ``observe()`` (always present) replace those of ``control()`` (solver
+    fallbacks, recovery law, set exits); this adapter hands both on.
+    """
+
+    def __init__(self, ctrl):
+        self._ctrl = ctrl
+        self.name = ctrl.name
+        self._ev: list = []
+
+    def reset(self, traj, machine) -> None:
+        self._ctrl.reset(traj, machine)
+
+    def control(self, fb):
+        u, info = self._ctrl.control(fb)
+        info = dict(info)
+        self._ev = list(info.pop("events", []))
+        return u, info
+
+    def observe(self, fb_next) -> dict:
+        post = dict(self._ctrl.observe(fb_next))
+        post["events"] = self._ev + list(post.get("events", []))
+        self._ev = []
+        return post
 
 
 # ----------------------------------------------------------------------------------- one run
@@ -698,7 +734,7 @@ def _run_one(spec: RunSpec, scenario, bank_dir: str, env: dict) -> dict:
                     Path(marker).touch()
                 os._exit(86)  # simulates a worker killed mid-run (no cleanup, no result)
 
-    res = simulate(sim_plant, ctrl, traj, machine, progress=progress)
+    res = simulate(sim_plant, _KeepEvents(ctrl), traj, machine, progress=progress)
     log = res.log
     verdict, reasons = judge(pair, res, scenario, bound)
     ux = np.asarray(log["util_x"], float)
@@ -1098,7 +1134,10 @@ def _cmd_campaign(args) -> int:
     if args.feed is not None:
         kw["feed_fraction"] = tuple(args.feed)
     if args.nominal:
+        # the nominal plant: no mismatch, and no noise or delay unless asked for explicitly
         kw.update(mass=0.0, friction=0.0, stiffness=0.0, force_constant=0.0)
+        kw.setdefault("noise_std_m", (0.0, 0.0))
+        kw.setdefault("input_delay_steps", (0, 0))
     var = dataclasses.replace(var, **kw) if kw else var
     backend = args.backend or "loky"
     st = CampaignSettings(runs=args.runs, seed=args.seed, variation=var, jobs=args.jobs,
@@ -1142,7 +1181,8 @@ def register_cli(subparsers) -> None:
     for name in ("mass", "friction", "stiffness", "force_constant"):
         p.add_argument(f"--{name.replace('_', '-')}", dest=name, type=float, default=None,
                        help=f"relative half-range of the {name.replace('_', ' ')} parameters")
-    p.add_argument("--nominal", action="store_true", help="no parameter mismatch")
+    p.add_argument("--nominal", action="store_true",
+                   help="nominal plant: no parameter mismatch (and no noise/delay unless given)")
     p.add_argument("--noise", type=float, nargs=2, metavar=("LO", "HI"), default=None,
                    help="range of the encoder noise std [m]")
     p.add_argument("--delay", type=int, nargs=2, metavar=("LO", "HI"), default=None,
