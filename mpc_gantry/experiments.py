@@ -1,0 +1,492 @@
+"""Identification experiments: excitation signals and motion programs, and their simulation.
+
+Each generator returns an :class:`Experiment`: the sampled program of one identification run, in
+Yuan's coordinates and input order (``x_m``, ``y_1``, ``y_2``; ``i_x``, ``i_1``, ``i_2``):
+
+``chirp``
+    Yuan sec. III: a logarithmic sine sweep on the current of one Y drive (4 A peak in the paper),
+    the head parked at ``x_bar_m``, run open loop (the sweep is tapered and zero-mean, so the beam
+    drifts by centimetres only; see :class:`ServoSettings` for why no hold loop is used).
+``beam_motion``
+    Garcia sec. 2.4: both Y drives moved in synchronisation through trapezoidal velocity cycles
+    (constant-acceleration phases and constant-velocity plateaus at several speeds), head parked.
+``head_motion``
+    The same for the head (x_m) with the beam held.
+``rotation_hold``
+    Garcia sec. 2.4: the beam rotated to fixed angles (drives moved in opposite directions), held.
+``rotation_motion``
+    The beam rotated back and forth through trapezoidal angle cycles (constant angular accelerations
+    and rates).
+
+Motion programs are position references; :func:`simulate` runs them on the high-fidelity
+:class:`~mpc_gantry.plant.GantryPlant` under an independent-axis PD loop with mass feedforward (the
+kind of servo a commissioning engineer has before a model exists) and logs what a real machine
+would log: time, the three encoder readings and the applied currents (forces). On a real machine the
+same reference file (:meth:`Experiment.to_csv`) is fed to the machine's own servo.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from mpc_gantry.errors import InputError
+from mpc_gantry.machines import Machine
+
+EXPERIMENT_KINDS = ("chirp", "beam_motion", "head_motion", "rotation_hold", "rotation_motion")
+#: columns of a measured log, in order
+LOG_COLUMNS = ("t", "x_m", "y_1", "y_2", "u_x", "u_1", "u_2")
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """The program of one identification run.
+
+    Attributes
+    ----------
+    kind : str
+        One of :data:`EXPERIMENT_KINDS`.
+    Ts : float
+        Sampling period [s].
+    t : numpy.ndarray
+        Sample times, shape (n,) [s].
+    ref : numpy.ndarray
+        Position references ``(x_m, y_1, y_2)``, shape (n, 3) [m].
+    u_ff : numpy.ndarray
+        Open-loop input added to the servo's output, ``(i_x, i_1, i_2)``, shape (n, 3) [A] or [N]
+        (the chirp; zero for motion programs, whose servo computes its own feedforward).
+    x_bar_m : float
+        Head position the run is made at [m].
+    settings : dict
+        The generator's arguments (amplitude, band, speeds, ...), written into log headers.
+    """
+
+    kind: str
+    Ts: float
+    t: np.ndarray
+    ref: np.ndarray
+    u_ff: np.ndarray
+    x_bar_m: float
+    settings: dict = field(default_factory=dict)
+
+    @property
+    def duration(self) -> float:
+        """Length of the run [s]."""
+        return float(self.t[-1] + self.Ts)
+
+    def to_csv(self, path: str | os.PathLike) -> Path:
+        """Write the program (t, references, open-loop inputs) as CSV, atomically.
+
+        Parameters
+        ----------
+        path : path-like
+            Output file.
+
+        Returns
+        -------
+        Path
+        """
+        header = [f"experiment = {self.kind}", f"Ts = {self.Ts!r}", f"x_bar_m = {self.x_bar_m!r}"]
+        header += [f"{k} = {v!r}" for k, v in self.settings.items()]
+        header.append("t,x_m_ref,y_1_ref,y_2_ref,u_x_ff,u_1_ff,u_2_ff")
+        data = np.column_stack([self.t, self.ref, self.u_ff])
+        return write_csv_atomic(path, data, header)
+
+
+def write_csv_atomic(path: str | os.PathLike, data: np.ndarray, header_lines: list[str]) -> Path:
+    """Write ``data`` as CSV with ``#``-comment header lines (last one: column names), atomically.
+
+    Parameters
+    ----------
+    path : path-like
+        Output file.
+    data : numpy.ndarray
+        Shape (n, k).
+    header_lines : list of str
+        Lines written after ``# ``.
+
+    Returns
+    -------
+    Path
+    """
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            for line in header_lines:
+                fh.write(f"# {line}\n")
+            np.savetxt(fh, data, delimiter=",", fmt="%.12g")
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, out)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return out
+
+
+def _check_pos(name: str, v: float, unit: str, hi: float = math.inf) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not (
+            0 < v <= hi):
+        raise InputError(name, v, f"a number in (0, {hi:g}] {unit}")
+    return float(v)
+
+
+def _check_x_bar(machine: Machine, x_bar_m: float) -> float:
+    (lo, hi), _ = machine.travel()
+    if isinstance(x_bar_m, bool) or not isinstance(x_bar_m, int | float) or not (
+            lo <= x_bar_m <= hi):
+        raise InputError("x_bar_m", x_bar_m, f"a head position in [{lo:g}, {hi:g}] m")
+    return float(x_bar_m)
+
+
+def chirp(machine: Machine, x_bar_m: float = 0.0, drive: int = 1, amplitude: float | None = None,
+          f0_hz: float = 2.0, f1_hz: float = 150.0, duration_s: float = 16.0,
+          Ts: float = 1e-3) -> Experiment:
+    """Logarithmic current sweep on one Y drive (Yuan sec. III), head parked at ``x_bar_m``.
+
+    Parameters
+    ----------
+    machine : Machine
+        The machine's nominal file (for limits and travel).
+    x_bar_m : float
+        Head position [m].
+    drive : {1, 2}
+        The excited drive.
+    amplitude : float, optional
+        Peak current [A] (or force [N]); 40 % of the drive limit by default (Yuan: 4 A of 10 A).
+    f0_hz, f1_hz : float
+        Start and end frequency of the sweep [Hz]; ``f1_hz`` below the Nyquist frequency.
+    duration_s : float
+        Sweep length [s].
+    Ts : float
+        Sampling period [s].
+
+    Returns
+    -------
+    Experiment
+    """
+    cp = machine.control_params()
+    x_bar_m = _check_x_bar(machine, x_bar_m)
+    if drive not in (1, 2):
+        raise InputError("drive", drive, "1 or 2")
+    Ts = _check_pos("Ts", Ts, "s", 0.1)
+    amp = 0.4 * cp.iy_max if amplitude is None else _check_pos("amplitude", amplitude, "A or N",
+                                                               cp.iy_max)
+    f0 = _check_pos("f0_hz", f0_hz, "Hz", 0.5 / Ts)
+    f1 = _check_pos("f1_hz", f1_hz, "Hz", 0.45 / Ts)
+    if f1 <= f0:
+        raise InputError("f1_hz", f1_hz, f"greater than f0_hz = {f0:g} Hz")
+    T = _check_pos("duration_s", duration_s, "s", 3600.0)
+    n = int(round(T / Ts))
+    t = np.arange(n) * Ts
+    k = math.log(f1 / f0) / T
+    phase = 2 * math.pi * f0 * (np.exp(k * t) - 1.0) / k
+    # cosine taper over the first and last 0.2 s so that the sweep starts and ends smoothly
+    taper = np.minimum(1.0, np.minimum(t, T - t) / min(0.2, T / 4))
+    taper = 0.5 - 0.5 * np.cos(np.pi * np.clip(taper, 0.0, 1.0))
+    u = np.zeros((n, 3))
+    u[:, drive] = amp * taper * np.sin(phase)
+    ref = np.zeros((n, 3))
+    ref[:, 0] = x_bar_m
+    return Experiment("chirp", Ts, t, ref, u, x_bar_m,
+                      dict(drive=drive, amplitude=amp, f0_hz=f0, f1_hz=f1, duration_s=T))
+
+
+def _trapezoid(dist: float, v: float, a: float, Ts: float) -> np.ndarray:
+    """Positions of a rest-to-rest move of length ``dist`` [m], speed ``v``, acceleration ``a``."""
+    t_acc = v / a
+    d_acc = 0.5 * a * t_acc**2
+    if 2 * d_acc > dist:  # triangular profile
+        t_acc = math.sqrt(dist / a)
+        v = a * t_acc
+        d_acc = 0.5 * dist
+    t_cruise = (dist - 2 * d_acc) / v
+    T = 2 * t_acc + t_cruise
+    t = np.arange(int(math.ceil(T / Ts)) + 1) * Ts
+    s = np.where(t < t_acc, 0.5 * a * t**2,
+                 np.where(t < t_acc + t_cruise, d_acc + v * (t - t_acc),
+                          dist - 0.5 * a * np.clip(T - t, 0.0, None) ** 2))
+    return np.minimum(s, dist)
+
+
+def _cycles(span: float, speeds, accel: float, Ts: float, pause_s: float = 0.2) -> np.ndarray:
+    """Back-and-forth moves over ``[-span/2, span/2]`` at each speed, with pauses."""
+    pause = np.zeros(int(round(pause_s / Ts)))
+    parts = [pause - span / 2]
+    for v in speeds:
+        s = _trapezoid(span, v, accel, Ts)
+        parts += [s - span / 2, pause + span / 2, span / 2 - s, pause - span / 2]
+    lead = _trapezoid(span / 2, max(speeds) / 2, accel / 2, Ts)
+    # start from 0: move to -span/2 first, and return to 0 at the end
+    return np.concatenate([-lead, *parts, lead - span / 2])
+
+
+def _speeds(speeds, name: str) -> tuple[float, ...]:
+    try:
+        vals = tuple(float(v) for v in speeds)
+    except TypeError as exc:
+        raise InputError(name, speeds, "a sequence of positive speeds") from exc
+    if len(vals) < 2 or not all(math.isfinite(v) and v > 0 for v in vals):
+        raise InputError(name, speeds, "at least 2 positive finite speeds (m/s or rad/s)")
+    return vals
+
+
+def beam_motion(machine: Machine, speeds=(0.1, 0.2, 0.3, 0.5), accel: float = 2.0,
+                span_m: float | None = None, x_bar_m: float = 0.0, Ts: float = 1e-3) -> Experiment:
+    """Synchronised Y-drive cycles (Garcia sec. 2.4): plateaus at ``speeds``, ramps at ``accel``.
+
+    Parameters
+    ----------
+    machine : Machine
+        Nominal machine file (travel).
+    speeds : sequence of float
+        Plateau speeds [m/s], at least two (viscous and Coulomb friction are separated by them).
+    accel : float
+        Acceleration of the ramps [m/s^2].
+    span_m : float, optional
+        Stroke [m]; 60 % of the Y travel, at most 0.5 m, by default.
+    x_bar_m : float
+        Head position [m].
+    Ts : float
+        Sampling period [s].
+
+    Returns
+    -------
+    Experiment
+    """
+    (_, _), (ylo, yhi) = machine.travel()
+    x_bar_m = _check_x_bar(machine, x_bar_m)
+    span = (min(0.6 * (yhi - ylo), 0.5) if span_m is None
+            else _check_pos("span_m", span_m, "m", yhi - ylo))
+    vs = _speeds(speeds, "speeds")
+    a = _check_pos("accel", accel, "m/s^2", 100.0)
+    Ts = _check_pos("Ts", Ts, "s", 0.1)
+    y = _cycles(span, vs, a, Ts) + 0.5 * (ylo + yhi)
+    n = y.size
+    ref = np.column_stack([np.full(n, x_bar_m), y, y])
+    return Experiment("beam_motion", Ts, np.arange(n) * Ts, ref, np.zeros((n, 3)), x_bar_m,
+                      dict(speeds=list(vs), accel=a, span_m=span))
+
+
+def head_motion(machine: Machine, speeds=(0.1, 0.2, 0.3, 0.5), accel: float = 2.0,
+                span_m: float | None = None, Ts: float = 1e-3) -> Experiment:
+    """Head cycles with the beam held (Garcia sec. 2.4, the payload axis first).
+
+    Parameters
+    ----------
+    machine : Machine
+        Nominal machine file (travel).
+    speeds : sequence of float
+        Plateau speeds [m/s].
+    accel : float
+        Ramp acceleration [m/s^2].
+    span_m : float, optional
+        Stroke [m]; 60 % of the head travel, at most 0.5 m, by default.
+    Ts : float
+        Sampling period [s].
+
+    Returns
+    -------
+    Experiment
+    """
+    (xlo, xhi), _ = machine.travel()
+    span = (min(0.6 * (xhi - xlo), 0.5) if span_m is None
+            else _check_pos("span_m", span_m, "m", xhi - xlo))
+    vs = _speeds(speeds, "speeds")
+    a = _check_pos("accel", accel, "m/s^2", 100.0)
+    Ts = _check_pos("Ts", Ts, "s", 0.1)
+    x = _cycles(span, vs, a, Ts) + 0.5 * (xlo + xhi)
+    n = x.size
+    ref = np.column_stack([x, np.zeros(n), np.zeros(n)])
+    return Experiment("head_motion", Ts, np.arange(n) * Ts, ref, np.zeros((n, 3)),
+                      0.5 * (xlo + xhi), dict(speeds=list(vs), accel=a, span_m=span))
+
+
+def _default_theta_max(machine: Machine) -> float:
+    # static torque at half the drive force limit against the nominal stiffness, at most 0.1 rad
+    cp = machine.control_params()
+    return min(0.1, 0.5 * 2 * cp.iy_max * cp.ky * cp.L / (2 * cp.kr))
+
+
+def rotation_hold(machine: Machine, theta_max_rad: float | None = None, n_angles: int = 9,
+                  hold_s: float = 0.6, ramp_s: float = 0.3, x_bar_m: float = 0.0,
+                  Ts: float = 1e-3) -> Experiment:
+    """Beam rotated to fixed angles in ``[-theta_max, theta_max]`` and held (Garcia sec. 2.4).
+
+    The angles are visited in alternating order (-, +, -, ...) so that a drive's static friction
+    biases the holds in both directions and averages out of the stiffness fit.
+
+    Parameters
+    ----------
+    machine : Machine
+        Nominal machine file; the default angle range asks for half the drive force limit against
+        its nominal stiffness (at most 0.1 rad, Garcia's range).
+    theta_max_rad : float, optional
+        Largest angle [rad].
+    n_angles : int
+        Number of hold angles (at least 3).
+    hold_s, ramp_s : float
+        Hold time and ramp time between angles [s].
+    x_bar_m : float
+        Head position [m].
+    Ts : float
+        Sampling period [s].
+
+    Returns
+    -------
+    Experiment
+    """
+    cp = machine.control_params()
+    x_bar_m = _check_x_bar(machine, x_bar_m)
+    th_max = _default_theta_max(machine) if theta_max_rad is None else _check_pos(
+        "theta_max_rad", theta_max_rad, "rad", 0.3)
+    if isinstance(n_angles, bool) or not isinstance(n_angles, int) or n_angles < 3:
+        raise InputError("n_angles", n_angles, "an integer >= 3")
+    hold = _check_pos("hold_s", hold_s, "s", 100.0)
+    ramp = _check_pos("ramp_s", ramp_s, "s", 100.0)
+    Ts = _check_pos("Ts", Ts, "s", 0.1)
+    levels = np.linspace(-th_max, th_max, n_angles)
+    order = np.argsort(np.abs(levels) + 1e-9 * levels)[::-1]  # large first, alternating sign
+    targets = [0.0, *levels[order], 0.0]
+    nh, nr = int(round(hold / Ts)), int(round(ramp / Ts))
+    parts = [np.zeros(nh // 2)]
+    for a, b in zip(targets[:-1], targets[1:], strict=True):
+        s = 0.5 - 0.5 * np.cos(np.pi * np.arange(1, nr + 1) / nr)
+        parts += [a + (b - a) * s, np.full(nh, b)]
+    th = np.concatenate(parts)
+    n = th.size
+    ys = cp.L * np.sin(th)
+    ref = np.column_stack([np.full(n, x_bar_m), -ys, ys])
+    return Experiment("rotation_hold", Ts, np.arange(n) * Ts, ref, np.zeros((n, 3)), x_bar_m,
+                      dict(theta_max_rad=th_max, n_angles=n_angles, hold_s=hold, ramp_s=ramp))
+
+
+def rotation_motion(machine: Machine, rates=(0.1, 0.2, 0.4), accel: float = 4.0,
+                    theta_max_rad: float | None = None, x_bar_m: float = 0.0,
+                    Ts: float = 1e-3) -> Experiment:
+    """Beam rotated back and forth at constant rates and accelerations (Garcia sec. 2.4, G(20)).
+
+    Parameters
+    ----------
+    machine : Machine
+        Nominal machine file.
+    rates : sequence of float
+        Plateau angular rates [rad/s].
+    accel : float
+        Angular acceleration of the ramps [rad/s^2].
+    theta_max_rad : float, optional
+        Amplitude [rad]; as :func:`rotation_hold` by default.
+    x_bar_m : float
+        Head position [m].
+    Ts : float
+        Sampling period [s].
+
+    Returns
+    -------
+    Experiment
+    """
+    cp = machine.control_params()
+    x_bar_m = _check_x_bar(machine, x_bar_m)
+    th_max = _default_theta_max(machine) if theta_max_rad is None else _check_pos(
+        "theta_max_rad", theta_max_rad, "rad", 0.3)
+    rs = _speeds(rates, "rates")
+    a = _check_pos("accel", accel, "rad/s^2", 1e4)
+    Ts = _check_pos("Ts", Ts, "s", 0.1)
+    th = _cycles(2 * th_max, rs, a, Ts)
+    n = th.size
+    ys = cp.L * np.sin(th)
+    ref = np.column_stack([np.full(n, x_bar_m), -ys, ys])
+    return Experiment("rotation_motion", Ts, np.arange(n) * Ts, ref, np.zeros((n, 3)), x_bar_m,
+                      dict(rates=list(rs), accel=a, theta_max_rad=th_max))
+
+
+@dataclass(frozen=True)
+class ServoSettings:
+    """Independent-axis PD servo used to run motion programs on the simulator.
+
+    Attributes
+    ----------
+    bandwidth_hz : float
+        Closed-loop bandwidth of each axis for the motion programs [Hz].
+    hold_bandwidth_hz : float
+        Bandwidth of a weak position hold during a chirp [Hz]; 0 (default) runs the chirp open
+        loop. Any hold feeds the other drive's motion back into its current, and near the
+        anti-resonance (where the excited drive barely moves) that cross-feed biases the
+        single-input response estimate: with a 1 Hz hold the fitted k_r came out 1 % high and
+        the anti-resonance 0.26 Hz high on the laser machine.
+    damping : float
+        Damping ratio of each loop [-].
+    """
+
+    bandwidth_hz: float = 15.0
+    hold_bandwidth_hz: float = 0.0
+    damping: float = 0.8
+
+
+def simulate(experiment: Experiment, machine: Machine, options=None, nominal: Machine | None = None,
+             servo: ServoSettings | None = None) -> dict:
+    """Run an experiment on the high-fidelity plant and return its log (what a machine records).
+
+    Parameters
+    ----------
+    experiment : Experiment
+        The program.
+    machine : Machine
+        The *true* machine (the simulated plant).
+    options : PlantOptions, optional
+        Plant options (quantisation, noise, seed, ...).
+    nominal : Machine, optional
+        The machine file the servo is tuned with (masses for gains and feedforward); ``machine``
+        by default.
+    servo : ServoSettings, optional
+
+    Returns
+    -------
+    dict
+        ``{"t", "x_m", "y_1", "y_2", "u_x", "u_1", "u_2"}`` arrays [s, m, A or N] plus
+        ``"experiment"``, ``"x_bar_m"``, ``"Ts"`` and ``"settings"``.
+    """
+    from mpc_gantry.plant import GantryPlant
+
+    servo = ServoSettings() if servo is None else servo
+    nom = (nominal or machine).control_params()
+    cp = machine.control_params()
+    plant = GantryPlant(machine, experiment.Ts, options)
+    ex = experiment
+    r0 = ex.ref[0]
+    plant.reset((r0[0], 0.5 * (r0[1] + r0[2]), math.asin((r0[2] - r0[1]) / (2 * cp.L))))
+    bw = servo.hold_bandwidth_hz if ex.kind == "chirp" else servo.bandwidth_hz
+    w = 2 * math.pi * bw
+    m_axis = np.array([nom.Me / nom.kx, 0.5 * nom.Mt / nom.ky, 0.5 * nom.Mt / nom.ky])
+    kp = m_axis * w**2
+    kd = m_axis * 2 * servo.damping * w
+    Ts = ex.Ts
+    # reference velocity and acceleration by central differences of the program
+    rv = np.gradient(ex.ref, Ts, axis=0)
+    ra = np.gradient(rv, Ts, axis=0)
+    n = ex.t.size
+    log_y = np.empty((n, 3))
+    log_u = np.empty((n, 3))
+    meas = plant.measure().as_array()
+    prev = meas.copy()
+    # log row k: readings at t_k and the input applied (held) from t_k to t_k+1
+    ff_mass = np.zeros(3) if ex.kind == "chirp" else m_axis
+    for k in range(n):
+        vel = (meas - prev) / Ts
+        u = ex.u_ff[k] + (0.0 if bw == 0 else
+                          kp * (ex.ref[k] - meas) + kd * (rv[k] - vel) + ff_mass * ra[k])
+        prev = meas
+        log_y[k] = meas
+        meas = plant.step(u).as_array()
+        log_u[k] = plant.applied_input()
+    return {"t": ex.t.copy(), "x_m": log_y[:, 0], "y_1": log_y[:, 1], "y_2": log_y[:, 2],
+            "u_x": log_u[:, 0], "u_1": log_u[:, 1], "u_2": log_u[:, 2],
+            "experiment": ex.kind, "x_bar_m": ex.x_bar_m, "Ts": Ts, "settings": dict(ex.settings)}
