@@ -741,7 +741,7 @@ def fit_rotation_motion(logs: list[MeasuredLog], cp: ControlParams, known: dict[
         "c_theta": Estimate("c_theta", c[1] - b_rot, se[1], "N m s/rad", exp, files),
         "kr": Estimate("kr", c[2], se[2], "N m/rad", exp, files),
     }
-    fit = RegressionFit("rotation G(20): torque = J theta_dd + (c_theta + b L^2) theta_d + 2kr theta",
+    fit = RegressionFit("rotation G(20): torque = J theta_dd + (c_theta + b L^2) theta_d + ...",
                         "rotation_motion", files, np.concatenate(t), y, X @ c, np.concatenate(vel),
                         dict(J0=c[0], c_rot=c[1], kr=c[2]), dict(J0=se[0], c_rot=se[1], kr=se[2]),
                         rms)
@@ -1173,7 +1173,7 @@ def _document(base: Machine, native: dict[str, Estimate], name: str) -> dict:
         else:
             params[key] = dict(value=float(getattr(base.params, key)), unit=unit,
                                source=f"not identified: from base file "
-                                      f"{Path(base.source_file).name} ({base.sources.get(key, '')})")
+                               f"{Path(base.source_file).name} ({base.sources.get(key, '')})")
     return dict(name=name, kind=base.kind,
                 description=f"identified from measured logs; base file {base.name}",
                 params=params)
@@ -1318,7 +1318,8 @@ def identify(logs: list[MeasuredLog], base: Machine, name: str | None = None,
                 if abs(old.value - x.value) > 3 * math.hypot(old.se, x.se):
                     warnings.append(
                         f"{k}: chirp gives {x.value:.5g} +- {x.se:.2g}, "
-                        f"{old.experiment.split(' (')[0]} gives {old.value:.5g} +- {old.se:.2g} {x.unit}; the chirp value is kept")
+                        f"{old.experiment.split(' (')[0]} gives {old.value:.5g} +- "
+                        f"{old.se:.2g} {x.unit}; the chirp value is kept")
         est.update(e)
         lumped.update({k: p[k] for k in ("J0", "kr", "c_theta", "Mt", "by1", "by2")})
     for k in ("coulomb_x", "coulomb_y1", "coulomb_y2"):
@@ -1354,10 +1355,20 @@ def identify(logs: list[MeasuredLog], base: Machine, name: str | None = None,
             continue
         m = _motion_samples([lg], cp, s)[0]
         pred = _predict_forces(lumped, m)
-        nrmse = [float(np.sqrt(np.mean((pred[:, j] - m["F"][:, j]) ** 2))
-                       / max(float(np.std(m["F"][:, j])), 1e-12)) for j in range(3)]
-        res.validation.append(dict(file=lg.source, experiment=lg.experiment,
-                                   nrmse=dict(zip(("F_x", "F_1", "F_2"), nrmse, strict=True)),
+        # compare while moving: at rest the sign of the Coulomb term is undefined (stiction)
+        # (on the axis the run moves: the others only carry noise)
+        j_ax = int(np.argmax(np.ptp(m["q"], axis=0) * np.array([1.0, 1.0, cp.L])))
+        vj = np.abs(m["v"][:, j_ax])
+        moving = vj > 0.1 * vj.max()
+        if moving.sum() < 100:
+            raise InputError("validate", lg.source, "a held-out motion log with >= 100 samples "
+                             "in motion", lg.source)
+        err = pred[moving] - m["F"][moving]
+        ref_rms = np.sqrt(np.mean(m["F"][moving] ** 2, axis=0))
+        nrmse = {name: (float(np.sqrt(np.mean(err[:, j] ** 2)) / ref_rms[j])
+                        if ref_rms[j] > 0.01 * ref_rms.max() else None)
+                 for j, name in enumerate(("F_x", "F_1", "F_2"))}
+        res.validation.append(dict(file=lg.source, experiment=lg.experiment, nrmse=nrmse,
                                    t=m["t"], measured=m["F"], predicted=pred))
     return res
 
@@ -1375,13 +1386,12 @@ def _cmd_identify(args) -> int:
         raise InputError("--out", str(out), "a directory")
     from mpc_gantry.identify_report import write_fit_report
 
-    write_fit_report(res, out)
-    path = write_machine_toml(res, out / "machine.toml")
+    html_path, json_path, path = write_fit_report(res, out)
     for k, e in res.estimates.items():
         print(f"{k:>11} = {e.value:.6g} +- {e.se:.2g} {e.unit}   [{e.experiment.split(' (')[0]}]")
     for w in res.warnings:
         print(f"warning: {w}")
-    print(f"wrote {path}, {out / 'fit_report.html'}, {out / 'fit.json'}")
+    print(f"wrote {path}, {html_path}, {json_path}")
     return 0
 
 

@@ -1,0 +1,215 @@
+"""The identification fit report: ``fit_report.html`` and ``fit.json``.
+
+Same conventions as the certification report (:mod:`mpc_gantry.report`): self-contained HTML
+(inline CSS, base64 PNG plots), JSON without non-finite numbers, both files written into a
+temporary directory beside ``out_dir`` and moved into place together. Plots: measured vs fitted
+Bode magnitude and phase of every chirp (Yuan Figs. 2-3) with the fitted anti-resonance marked,
+the friction curves of the motion runs (force at constant speed vs speed), the regression
+residuals, and the validation on held-out logs (measured vs predicted forces, as Garcia Fig. 3).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from mpc_gantry.errors import InputError
+from mpc_gantry.report import Plot, _e, _jsonable, _new_figure, _png, _table
+
+FIT_FILES = ("fit_report.html", "fit.json", "machine.toml")
+
+
+def _plot_bode(res, dd) -> Plot:
+    from mpc_gantry.identify import _discrete_position_frf, anti_resonance
+
+    f = dd.freqs_hz
+    w = 2j * np.pi * f
+    G = _discrete_position_frf(res.lumped, dd.log.x_bar_m, dd.drive, f, dd.log.Ts)
+    fig = _new_figure(7.5, 5.0)
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    ax1.semilogx(f, 20 * np.log10(np.abs(w * dd.frf_pos)), ".", ms=2, label="measured (H1)")
+    ax1.semilogx(f, 20 * np.log10(np.abs(w * G)), "-", label="fitted full model (ZOH)")
+    ar, res_hz = anti_resonance(res.lumped, dd.log.x_bar_m, dd.drive)
+    for ax in (ax1, ax2):
+        ax.axvline(ar, ls=":", c="k")
+    ax1.text(ar, ax1.get_ylim()[0], f" anti-resonance {ar:.2f} Hz", va="bottom")
+    ax1.set_ylabel("|velocity / input| [dB]")
+    ax1.legend(loc="upper right")
+    ax2.semilogx(f, np.degrees(np.angle(w * dd.frf_pos)), ".", ms=2)
+    ax2.semilogx(f, np.degrees(np.angle(w * G)), "-")
+    ax2.set_ylabel("phase [deg]")
+    ax2.set_xlabel("frequency [Hz]")
+    title = f"Chirp, drive {dd.drive}, x_bar_m = {dd.log.x_bar_m:g} m"
+    cap = (f"Drive {dd.drive} input to drive {dd.drive} velocity, measured (H1 estimate of the "
+           f"position response times j omega) and fitted; excited band {dd.band_hz[0]:.3g}-"
+           f"{dd.band_hz[1]:.3g} Hz; fitted anti-resonance {ar:.3f} Hz (dotted), resonance "
+           f"{res_hz:.3f} Hz. File {Path(dd.log.source).name}.")
+    return Plot(f"bode-{dd.drive}-{dd.log.x_bar_m:g}", title, cap, _png(fig))
+
+
+def _plot_friction(fit, i: int) -> Plot:
+    fig = _new_figure()
+    ax = fig.subplots()
+    v = fit.velocity
+    # constant-speed samples: where the fitted inertial part is small
+    ax.plot(v, fit.measured, ".", ms=1, alpha=0.3, label="measured (all kept samples)")
+    order = np.argsort(v)
+    ax.plot(v[order], fit.fitted[order], "-", lw=0.8, label="fitted")
+    ax.set_xlabel("velocity [m/s or rad/s]")
+    ax.set_ylabel("force [N] or torque [N m]")
+    ax.legend()
+    coefs = ", ".join(f"{k} = {c:.4g} +- {fit.se[k]:.2g}" for k, c in fit.coef.items())
+    return Plot(f"friction-{i}-{fit.experiment}",
+                f"Friction and inertia: {fit.name}", f"{fit.experiment}: {coefs}", _png(fig))
+
+
+def _plot_residuals(fit, i: int) -> Plot:
+    fig = _new_figure(7.5, 2.8)
+    ax = fig.subplots()
+    ax.plot(fit.t, fit.measured - fit.fitted, ".", ms=1)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("residual [N or N m]")
+    return Plot(f"residual-{i}-{fit.experiment}",
+                f"Residuals: {fit.name}", f"RMS {fit.rms:.3g}", _png(fig))
+
+
+def _plot_validation(v: dict) -> Plot:
+    fig = _new_figure(7.5, 4.5)
+    axes = fig.subplots(3, 1, sharex=True)
+    for j, (ax, name) in enumerate(zip(axes, ("F_x", "F_1", "F_2"), strict=True)):
+        ax.plot(v["t"], v["measured"][:, j], lw=0.8, label="measured")
+        ax.plot(v["t"], v["predicted"][:, j], lw=0.8, ls="--", label="identified model")
+        ax.set_ylabel(f"{name} [N]")
+    axes[0].legend()
+    axes[-1].set_xlabel("time [s]")
+    nr = ", ".join(f"{k}: {x:.3g}" for k, x in v["nrmse"].items() if x is not None)
+    return Plot(f"validation-{Path(v['file']).name}", f"Validation on {Path(v['file']).name}",
+                f"Held-out {v['experiment']} log: measured forces vs the identified model's "
+                f"inverse dynamics along the measured motion; normalised RMS error {nr}.",
+                _png(fig))
+
+
+def make_fit_plots(res) -> list[Plot]:
+    """All plots of the fit report."""
+    plots = [_plot_bode(res, dd) for dd in res.chirps]
+    for i, fit in enumerate(res.regressions):
+        plots.append(_plot_friction(fit, i))
+        plots.append(_plot_residuals(fit, i))
+    plots += [_plot_validation(v) for v in res.validation if "nrmse" in v]
+    return plots
+
+
+def render_fit_html(res, summary: dict, plots: list[Plot]) -> str:
+    """The fit report as one self-contained HTML document."""
+    rows = [[_e(k), f"{e['value']:.6g}", f"{e['se']:.2g}", _e(e["unit"]), _e(e["experiment"])]
+            for k, e in summary["lumped"].items()]
+    nat = [[_e(k), f"{e['value']:.6g}", f"{e['se']:.2g}", _e(e["unit"]), _e(e["experiment"])]
+           for k, e in summary["native"].items()]
+    ar = [[f"{a['x_bar_m']:g}", str(a["drive"]), f"{a['fitted']:.3f}",
+           f"{a['band_hz'][0]:.3g}-{a['band_hz'][1]:.3g}"] for a in summary["anti_resonance_hz"]]
+    val = [[_e(Path(v["file"]).name), _e(v["experiment"]),
+            _e(", ".join(f"{k} {x:.3g}" for k, x in v.get("nrmse", {}).items()
+                         if x is not None)
+               or f"median |log error| {v.get('median_abs_log_error', float('nan')):.3g}")]
+           for v in summary["validation"]]
+    figs = []
+    import base64
+
+    for p in plots:
+        b64 = base64.b64encode(p.png).decode("ascii")
+        figs.append(f'<figure id="plot-{_e(p.id)}"><h3>{_e(p.title)}</h3><img data-plot='
+                    f'"{_e(p.id)}" alt="{_e(p.title)}" src="data:image/png;base64,{b64}">'
+                    f"<figcaption>{_e(p.caption)}</figcaption></figure>")
+    warn = "".join(f"<li>{_e(w)}</li>" for w in summary["warnings"]) or "<li>none</li>"
+    body = (
+        f"<h1>Identification of {_e(summary['base_machine'])} ({_e(summary['kind'])})</h1>"
+        "<p>Standard errors are 1 sigma, statistical only (corrected for the filter's correlation);"
+        " they do not cover model-structure errors. See <code>docs/identification.md</code>.</p>"
+        "<h2>Lumped parameters (what the controller uses)</h2>"
+        + _table(["parameter", "value", "std. error", "unit", "experiment"], rows, (1, 2))
+        + "<h2>Machine-file parameters</h2>"
+        + _table(["parameter", "value", "std. error", "unit", "experiment"], nat, (1, 2))
+        + "<h2>Anti-resonance of the identified model</h2>"
+        + _table(["x_bar_m [m]", "drive", "anti-resonance [Hz]", "excited band [Hz]"], ar, (2,))
+        + "<h2>Validation on held-out logs</h2>"
+        + (_table(["file", "experiment", "error"], val) if val else "<p>none given</p>")
+        + f"<h2>Warnings</h2><ul>{warn}</ul><h2>Plots</h2>" + "".join(figs)
+    )
+    css = ("body{font-family:sans-serif;max-width:60em;margin:auto}table{border-collapse:collapse}"
+           "td,th{border:1px solid #ccc;padding:2px 6px}td.num{text-align:right}"
+           "img{max-width:100%}")
+    return ("<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'><title>Identification"
+            f"</title><style>{css}</style></head><body>{body}</body></html>\n")
+
+
+def _write_synced(path: Path, data: bytes) -> None:
+    with open(path, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def write_fit_report(res, out_dir: str | os.PathLike) -> tuple[Path, Path, Path]:
+    """Write ``fit_report.html``, ``fit.json`` and ``machine.toml`` into ``out_dir`` atomically.
+
+    Parameters
+    ----------
+    res : IdentificationResult
+    out_dir : path-like
+        Created if missing; if it exists it may hold only a previous fit report's files.
+
+    Returns
+    -------
+    html_path, json_path, toml_path : Path
+    """
+    import tomllib
+
+    from mpc_gantry.identify import machine_toml_text
+    from mpc_gantry.machines import machine_from_dict
+
+    out = Path(out_dir).absolute()
+    if out.exists() and not out.is_dir():
+        raise InputError("out_dir", str(out), "a directory (this path is a file)")
+    if out.is_dir():
+        foreign = sorted(p.name for p in out.iterdir() if p.name not in FIT_FILES)
+        if foreign:
+            raise InputError("out_dir", str(out), f"a new directory or one holding only a previous"
+                             f" fit report ({', '.join(FIT_FILES)}); it also holds {foreign[:5]}")
+    summary = _jsonable(res.summary())
+    for v in summary["validation"]:  # the time series go into the plots, not the JSON
+        for k in ("t", "measured", "predicted"):
+            v.pop(k, None)
+    text_json = json.dumps(summary, indent=2, allow_nan=False) + "\n"
+    text_toml = machine_toml_text(res.document)
+    machine_from_dict(tomllib.loads(text_toml), source=str(out / "machine.toml"))
+    text_html = render_fit_html(res, summary, make_fit_plots(res))
+    parent = out.parent
+    parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=parent))
+    old: Path | None = None
+    try:
+        _write_synced(tmp / "fit.json", text_json.encode("utf-8"))
+        _write_synced(tmp / "fit_report.html", text_html.encode("utf-8"))
+        _write_synced(tmp / "machine.toml", text_toml.encode("utf-8"))
+        os.chmod(tmp, 0o755)
+        if out.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=parent))
+            os.replace(out, old)
+        try:
+            os.replace(tmp, out)
+        except OSError:
+            if old is not None:
+                os.replace(old, out)
+                old = None
+            raise
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+        if old is not None and old.exists():
+            shutil.rmtree(old, ignore_errors=True)
+    return out / "fit_report.html", out / "fit.json", out / "machine.toml"
