@@ -1069,6 +1069,9 @@ def run_campaign(
     key = design_key(sc, machine)
     bank_dir = str((Path(cache_dir) if cache_dir else default_cache_dir())
                    / f"{sc.name}-{key[:16]}")
+    # the parent's runs (sequential mode) use the pair it just loaded or built and verified
+    _PAIR_CACHE.clear()
+    _PAIR_CACHE[(bank_dir, sc.hash())] = pair
     env = envelope(sc, pair)
     specs = sample_runs(sc, machine, st, env)
     manifest = {

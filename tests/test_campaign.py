@@ -93,16 +93,29 @@ def test_mismatch_beyond_w_is_flagged_and_attributed(bank, tmp_path):
     for r in res.records:
         assert r["max_utilisation"] > 1.0
         assert r["outcome"] in ("held_uncovered", "broke_bound")
-        first_w = r["causes"]["disturbance outside W"]
-        assert first_w is not None
+        assert r["causes"]["disturbance outside W"] is not None
         if r["outcome"] == "broke_bound":
-            # the evidence precedes the violation: the residual left W before the error grew
-            assert first_w < r["first_violation_step"]
-            assert r["index"] in [b["index"] for b in s["broken_runs"]]
+            assert r["causes"]["disturbance outside W"] < r["first_violation_step"]
     assert s["certified_rate"] == 0.0
     assert s["causes"]["disturbance outside W"] == 2
     html = (tmp_path / "report.html").read_text()
     assert "disturbance outside W" in html
+
+
+def test_input_delay_breaks_the_bound_and_the_logs_say_why(bank, tmp_path):
+    # one sample of input delay is outside what W budgets for: the loop loses the bound
+    var = Variation(input_delay_steps=(1, 1), paths=("scenario",))
+    res = run_campaign(SCEN, tmp_path, CampaignSettings(runs=1, seed=1, variation=var),
+                       cache_dir=bank["cache"])
+    r = res.records[0]
+    assert r["outcome"] == "broke_bound"
+    assert r["max_contour_error_m"] > r["bound_m"]
+    first_w = r["causes"]["disturbance outside W"]
+    assert first_w < r["first_violation_step"]  # W was left before the bound broke
+    assert min(r["causes"].values()) == first_w  # and that is the earliest evidence
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["pass_rate"] == 0.0 and [b["index"] for b in s["broken_runs"]] == [0]
+    assert "Runs that broke the bound" in (tmp_path / "report.html").read_text()
 
 
 def test_seeds_reproduce_and_differ(bank, noisy_seq):
@@ -119,7 +132,7 @@ def test_seeds_reproduce_and_differ(bank, noisy_seq):
 
 
 def test_dask_local_cluster_matches_sequential(bank, noisy_seq, tmp_path):
-    pytest.importorskip("dask.distributed")
+    import dask.distributed  # noqa: F401 - in the dev extra: CI must run this, never skip it
     st, seq = noisy_seq
     par = run_campaign(SCEN, tmp_path, dataclasses.replace(st, jobs=2, backend="dask"),
                        cache_dir=bank["cache"], report=False)
