@@ -217,6 +217,15 @@ def test_corrupted_bank(bank, tmp_path):
     spec = sample_runs(sc, bank["machine"], CampaignSettings(runs=1, variation=NOMINAL), env)[0]
     r = run_one(spec, sc, str(bad), env)
     assert r["status"] == "error" and "set bank refused" in r["causes"]
+    # a stale bank (built for another design) is refused the same way, and says so
+    stale = tmp_path / "stale"
+    shutil.copytree(bank["dir"], stale)
+    man = json.loads((stale / "manifest.json").read_text())
+    man["bank_metadata"]["design_key"] = "0" * 64
+    (stale / "manifest.json").write_text(json.dumps(man))
+    r = run_one(spec, sc, str(stale), env)
+    assert r["status"] == "error" and "set bank refused" in r["causes"]
+    assert "stale" in r["error"]
     # the campaign itself refuses the corrupted cached bank and rebuilds a verified one
     cache = tmp_path / "cache"
     shutil.copytree(Path(bank["dir"]).parent, cache)
