@@ -224,7 +224,7 @@ def _cycles(span: float, speeds, accel: float, Ts: float, pause_s: float = 0.2) 
     for v in speeds:
         s = _trapezoid(span, v, accel, Ts)
         parts += [s - span / 2, pause + span / 2, span / 2 - s, pause - span / 2]
-    lead = _trapezoid(span / 2, max(speeds) / 2, accel / 2, Ts)
+    lead = _trapezoid(span / 2, max(speeds), accel, Ts)
     # start from 0: move to -span/2 first, and return to 0 at the end
     return np.concatenate([-lead, *parts, lead - span / 2])
 
