@@ -23,6 +23,8 @@ from .tolerances import EMPTY_TOL, FEAS_TOL, REDUNDANCY_TOL, ZERO_ROW_TOL
 #: Default cap on the number of candidate rows one Fourier–Motzkin step may create before the
 #: projection switches to the exact vertex-based method.
 FM_CANDIDATE_CAP = 20000
+#: Largest lifted dimension for which "auto" projection falls back to vertex enumeration.
+VERTEX_FALLBACK_MAX_DIM = 6
 
 
 class DeadlineExceeded(RuntimeError):
@@ -488,7 +490,17 @@ class Polytope:
                         f"method: 'fm' would create more than fm_cap={fm_cap} rows; "
                         "allowed: 'auto' or 'vertex' for this projection"
                     )
-                return _project_vertex(Polytope(A, b, n=A.shape[1]), nk)
+                try:
+                    if A.shape[1] > VERTEX_FALLBACK_MAX_DIM and method == "auto":
+                        # cddlib's enumeration cannot be interrupted and grows fast with the
+                        # dimension: stay with FM, which honours the deadline
+                        raise ValueError("dimension too high for the vertex fallback")
+                    return _project_vertex(Polytope(A, b, n=A.shape[1]), nk)
+                except ValueError:
+                    # floating-point vertex enumeration failed its checks: FM is exact, only
+                    # slower, so carry on without the cap (the deadline still applies)
+                    _check_deadline(deadline)
+                    cand = _fm_candidates(A, b, anc, col, step + 1, cap=10**9)
             A, b, anc = cand
             norms = np.linalg.norm(A, axis=1)
             zero = norms <= ZERO_ROW_TOL

@@ -439,6 +439,11 @@ def max_rci(
                            f"time budget {time_budget_s} s reached in iteration {it}; "
                            "the outside-in iterate is NOT RCI",
                            it - 1, facets, t0, "max_rci", info)
+        except ValueError as exc:
+            return _result(P, C, "error", False,
+                           f"the predecessor computation failed in iteration {it} ({exc}); "
+                           "the outside-in iterate is NOT RCI", it - 1, facets, t0, "max_rci",
+                           info)
         if _empty_on(Q.intersect(P), C):
             return _result(Q.intersect(P), C, "empty", False,
                            f"no RCI set exists inside S on C (empty at iteration {it})",
@@ -557,6 +562,11 @@ def grow_rci(
                            f"time budget {time_budget_s} s reached in iteration {it}; returning "
                            f"the last certified iterate ({best_it})", it - 1, facets, t0,
                            "grow_rci", info)
+        except ValueError as exc:
+            return _result(best, C, "stopped", True,
+                           f"the predecessor computation failed in iteration {it} ({exc}); "
+                           f"returning the last certified iterate ({best_it})", it - 1, facets,
+                           t0, "grow_rci", info)
         if template:
             target = S.intersect(Q).minimal(context=C)
             K_new = _template_step(K, C, target)
