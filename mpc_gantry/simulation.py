@@ -201,11 +201,13 @@ def simulate(plant, controller, traj, machine, progress=None) -> SimulationResul
         tool[k + 1] = plant.end_effector()
         fb = feedback_from(plant, meas, k + 1, cp.L)
         post = controller.observe(fb)
-        for key, val in {**info, **post}.items():
-            if key == "events":
-                events.extend(val)
-                continue
-            logs.setdefault(key, []).append(val)
+        # both reports may carry events: merge them, never let one dict overwrite the other's
+        events.extend(info.get("events", ()))
+        events.extend(post.get("events", ()))
+        for part in (info, post):
+            for key, val in part.items():
+                if key != "events":
+                    logs.setdefault(key, []).append(val)
         if progress is not None and (k % 500 == 0 or k == K - 1):
             progress(k + 1, K)
     p_ref = np.asarray(traj.p)
