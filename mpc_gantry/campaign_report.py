@@ -62,8 +62,17 @@ def _plot_ratio(records: list) -> bytes | None:
         return None
     fig = _new_figure(7.5, 3.4)
     ax = fig.add_subplot(1, 2, 1)
+    from matplotlib.ticker import MaxNLocator
+
     ratio = np.array([r["ratio_to_bound"] for r in rs])
-    ax.hist(ratio, bins=min(30, max(5, len(ratio) // 2)), color="#4878a8")
+    nb = min(30, max(5, len(ratio) // 2))
+    if ratio.max() > 10 and ratio.min() > 0:
+        # broken runs can be orders of magnitude over the bound: log bins keep both visible
+        ax.hist(ratio, bins=np.geomspace(ratio.min(), ratio.max(), nb + 1), color="#4878a8")
+        ax.set_xscale("log")
+    else:
+        ax.hist(ratio, bins=nb, color="#4878a8")
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.axvline(1.0, color="#b00", ls="--", label="certified bound")
     ax.set_xlabel("worst contour error / certified bound [-]")
     ax.set_ylabel("runs")
@@ -79,6 +88,8 @@ def _plot_ratio(records: list) -> bytes | None:
     ax2.set_ylabel("error / bound [-]")
     if np.nanmax(util) > 10:
         ax2.set_xscale("log")
+    if ratio.max() > 10 and ratio.min() > 0:
+        ax2.set_yscale("log")
     return _png(fig)
 
 
