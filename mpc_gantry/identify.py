@@ -1322,6 +1322,13 @@ def identify(logs: list[MeasuredLog], base: Machine, name: str | None = None,
                         f"{old.se:.2g} {x.unit}; the chirp value is kept")
         est.update(e)
         lumped.update({k: p[k] for k in ("J0", "kr", "c_theta", "Mt", "by1", "by2")})
+        if "beam_motion" not in kinds:
+            warnings.append("Mt and by come from the chirps alone: the fit band (above ~2.6 Hz) "
+                            "barely sees the rigid-body response (in a laser round trip Mt came "
+                            "out 3.5 % and by 30 % off); record beam_motion runs for them")
+        if "head_motion" not in kinds:
+            warnings.append("Me is the base file's value (no head_motion run); the chirp fit "
+                            "depends on it through the head coupling M_e x_bar, M_e d")
     for k in ("coulomb_x", "coulomb_y1", "coulomb_y2"):
         if base.kind == "yuan" and k in est and abs(est[k].value) > max(3 * est[k].se, 1.0):
             warnings.append(f"{k} = {est[k].value:.3g} +- {est[k].se:.2g} N is significant but the "

@@ -230,6 +230,13 @@ def test_log_round_trip_csv_and_npz(laser, tmp_path):
         assert back.x_bar_m == pytest.approx(lg.x_bar_m)
 
 
+def test_chirps_alone_warn_about_what_they_cannot_see(laser):
+    _t, nominal, logs, _res = laser
+    res = identify([lg for lg in logs if lg.experiment == "chirp"], nominal)
+    text = " ".join(res.warnings)
+    assert "record beam_motion" in text and "no head_motion run" in text
+
+
 # ---- bad data ------------------------------------------------------------------------------------
 
 
