@@ -422,6 +422,10 @@ class RegressionFit:
     se : dict of str to float
     rms : float
         Residual RMS [N] or [N m].
+    steady : numpy.ndarray or None
+        Mask of the constant-velocity samples (for a friction curve), if the equation has one.
+    friction : numpy.ndarray or None
+        The fitted friction law ``b v + f_c sgn(v)`` at the samples [N].
     """
 
     name: str
@@ -434,6 +438,12 @@ class RegressionFit:
     coef: dict
     se: dict
     rms: float
+    steady: np.ndarray | None = None
+    friction: np.ndarray | None = None
+
+
+def _steady(acc: np.ndarray) -> np.ndarray:
+    return np.abs(acc) < 0.05 * max(float(np.max(np.abs(acc))), 1e-30)
 
 
 def _logs_of(logs, kind: str) -> list[MeasuredLog]:
@@ -535,7 +545,8 @@ def fit_head(logs: list[MeasuredLog], cp: ControlParams,
     }
     fit = RegressionFit("head: F_x = Me x_dd + bx x_d + fcx sgn(x_d)", "head_motion", files,
                         np.concatenate(t), y, X @ c, np.concatenate(vel),
-                        dict(Me=c[0], bx=c[1], fcx=c[2]), dict(Me=se[0], bx=se[1], fcx=se[2]), rms)
+                        dict(Me=c[0], bx=c[1], fcx=c[2]), dict(Me=se[0], bx=se[1], fcx=se[2]), rms,
+                        _steady(X[:, 0]), X[:, 1:3] @ c[1:3])
     return est, fit
 
 
@@ -609,7 +620,8 @@ def fit_beam(logs: list[MeasuredLog], cp: ControlParams, Me: float,
         RegressionFit("beam sum G(18): F1 + F2 = Mt yN_dd + (by1+by2) yN_d + (fc1+fc2) sgn",
                       "beam_motion", files, np.concatenate(t), ys, Xs @ cs, np.concatenate(vel),
                       dict(Mt=cs[0], b_sum=cs[1], fc_sum=cs[2]),
-                      dict(Mt=ses[0], b_sum=ses[1], fc_sum=ses[2]), rms_s),
+                      dict(Mt=ses[0], b_sum=ses[1], fc_sum=ses[2]), rms_s, _steady(Xs[:, 0]),
+                      Xs[:, 1:3] @ cs[1:3]),
         RegressionFit("beam difference G(19): F2 - F1 = (Me x/L - Md) yN_dd + (by2-by1) yN_d + ...",
                       "beam_motion", files, np.concatenate(t), yd, Xd @ cd, np.concatenate(vel),
                       dict(lever=cd[0], b_diff=cd[1], fc_diff=cd[2]),

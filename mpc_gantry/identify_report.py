@@ -55,17 +55,30 @@ def _plot_bode(res, dd) -> Plot:
 def _plot_friction(fit, i: int) -> Plot:
     fig = _new_figure()
     ax = fig.subplots()
-    v = fit.velocity
-    # constant-speed samples: where the fitted inertial part is small
-    ax.plot(v, fit.measured, ".", ms=1, alpha=0.3, label="measured (all kept samples)")
-    order = np.argsort(v)
-    ax.plot(v[order], fit.fitted[order], "-", lw=0.8, label="fitted")
-    ax.set_xlabel("velocity [m/s or rad/s]")
-    ax.set_ylabel("force [N] or torque [N m]")
-    ax.legend()
     coefs = ", ".join(f"{k} = {c:.4g} +- {fit.se[k]:.2g}" for k, c in fit.coef.items())
-    return Plot(f"friction-{i}-{fit.experiment}",
-                f"Friction and inertia: {fit.name}", f"{fit.experiment}: {coefs}", _png(fig))
+    if fit.friction is not None and fit.steady is not None and fit.steady.any():
+        st = fit.steady
+        v = fit.velocity[st]
+        ax.plot(v, fit.measured[st], ".", ms=1, alpha=0.4, label="measured at constant speed")
+        order = np.argsort(fit.velocity)
+        ax.plot(fit.velocity[order], fit.friction[order], "-", c="C1",
+                label="fitted friction b v + f_c sgn(v)")
+        ax.set_xlabel("velocity [m/s]")
+        ax.set_ylabel("force [N]")
+        title, kind = f"Friction curve: {fit.name}", "friction"
+        cap = (f"{fit.experiment}: force on the constant-velocity samples (acceleration below 5 % "
+               f"of its peak) against speed, and the identified friction law; {coefs}")
+    else:
+        ax.plot(fit.fitted, fit.measured, ".", ms=2, alpha=0.5)
+        lim = [float(np.min(fit.fitted)), float(np.max(fit.fitted))]
+        ax.plot(lim, lim, "k-", lw=0.8)
+        ax.set_xlabel("fitted [N or N m]")
+        ax.set_ylabel("measured [N or N m]")
+        title, kind = f"Fit: {fit.name}", "fit"
+        cap = f"{fit.experiment}: measured against fitted left-hand side; {coefs}"
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend()
+    return Plot(f"{kind}-{i}-{fit.experiment}", title, cap, _png(fig))
 
 
 def _plot_residuals(fit, i: int) -> Plot:
