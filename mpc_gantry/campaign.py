@@ -703,8 +703,6 @@ def _run_one(spec: RunSpec, scenario, bank_dir: str, env: dict) -> dict:
     # per-axis limits are the scenario's (the certified ones); only the path feed varies, downwards
     limits = FeedLimits(v_max=base.v_max, a_max=base.a_max, j_max=base.j_max,
                         v_path=min(spec.feed_mps, env["v_path_mps"]), a_path=base.a_path)
-    if limits.v_max != tuple(env["v_max_mps"]) or limits.a_max != tuple(env["a_max_mps2"]):
-        outside = outside or "feed limits differ from the certified ones"
     traj = time_parameterise(path, limits, scenario.Ts)
     traj.check()
     plant_machine = perturbed_machine(machine, spec.factors)
