@@ -1013,6 +1013,19 @@ class _backend_context:
         return False
 
 
+def _check_backend(backend: str) -> None:
+    import importlib
+
+    module = {"dask": "dask.distributed", "ray": "ray.util.joblib"}.get(backend)
+    if module is None:
+        return
+    try:
+        importlib.import_module(module)
+    except ImportError:
+        raise InputError("backend", backend,
+                         f"installed extras: pip install 'mpc-gantry[{backend}]'") from None
+
+
 def run_campaign(
     scenario,
     out_dir: str | os.PathLike,
@@ -1056,6 +1069,7 @@ def run_campaign(
 
     sc = load_scenario(scenario) if isinstance(scenario, str | os.PathLike) else scenario
     st = settings or CampaignSettings()
+    _check_backend(st.backend)  # before anything is computed or written
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise InputError("out_dir", str(out), "a directory (this path is a file)")

@@ -269,6 +269,19 @@ def test_perturbed_machine_and_bad_input(bank):
         CampaignSettings(runs=0)
 
 
+def test_missing_backend_is_refused_before_anything_is_written(bank, tmp_path):
+    import importlib.util
+
+    out = tmp_path / "c"
+    st = CampaignSettings(runs=1, variation=NOMINAL, backend="ray")
+    if importlib.util.find_spec("ray") is None:
+        with pytest.raises(InputError, match="mpc-gantry\\[ray\\]"):
+            run_campaign(SCEN, out, st, cache_dir=bank["cache"])
+        assert not out.exists()
+    else:  # ray installed (the extra): the same campaign must then run
+        assert run_campaign(SCEN, out, st, cache_dir=bank["cache"]).records[0]["status"] == "ok"
+
+
 def test_cli(bank, tmp_path):
     import argparse
 
