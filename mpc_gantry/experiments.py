@@ -149,8 +149,14 @@ def _check_x_bar(machine: Machine, x_bar_m: float) -> float:
 
 def chirp(machine: Machine, x_bar_m: float = 0.0, drive: int = 1, amplitude: float | None = None,
           f0_hz: float = 2.0, f1_hz: float = 150.0, duration_s: float = 16.0,
-          Ts: float = 1e-3) -> Experiment:
+          Ts: float = 1e-3, head_hold_hz: float = 0.0) -> Experiment:
     """Logarithmic current sweep on one Y drive (Yuan sec. III), head parked at ``x_bar_m``.
+
+    The Y drives run open loop. The head is free (``head_hold_hz = 0``) or held by a PD servo
+    ``u_x,k = kp (x_bar - x_k) - kd (x_k - x_k-1) / Ts`` on its encoder (Yuan: "X-axis motor held
+    constant"); its gains go into the settings (``head_kp`` [A/m], ``head_kd`` [A s/m]) and hence
+    into the log header, and the chirp fit models that loop exactly. On a real machine with a
+    different head servo, write its PD gains into the log header the same way.
 
     Parameters
     ----------
@@ -168,6 +174,9 @@ def chirp(machine: Machine, x_bar_m: float = 0.0, drive: int = 1, amplitude: flo
         Sweep length [s].
     Ts : float
         Sampling period [s].
+    head_hold_hz : float
+        Bandwidth of the head's position servo during the sweep [Hz] (damping 0.8, gains from
+        the nominal head mass); 0 leaves the head free.
 
     Returns
     -------
@@ -175,6 +184,12 @@ def chirp(machine: Machine, x_bar_m: float = 0.0, drive: int = 1, amplitude: flo
     """
     cp = machine.control_params()
     x_bar_m = _check_x_bar(machine, x_bar_m)
+    if isinstance(head_hold_hz, bool) or not isinstance(head_hold_hz, int | float) or not (
+            0 <= head_hold_hz <= 0.1 / Ts):
+        raise InputError("head_hold_hz", head_hold_hz, f"a bandwidth in [0, {0.1 / Ts:g}] Hz")
+    wh = 2 * math.pi * float(head_hold_hz)
+    head_kp = cp.Me / cp.kx * wh**2
+    head_kd = cp.Me / cp.kx * 2 * 0.8 * wh
     if drive not in (1, 2):
         raise InputError("drive", drive, "1 or 2")
     Ts = _check_pos("Ts", Ts, "s", 0.1)
@@ -197,7 +212,8 @@ def chirp(machine: Machine, x_bar_m: float = 0.0, drive: int = 1, amplitude: flo
     ref = np.zeros((n, 3))
     ref[:, 0] = x_bar_m
     return Experiment("chirp", Ts, t, ref, u, x_bar_m,
-                      dict(drive=drive, amplitude=amp, f0_hz=f0, f1_hz=f1, duration_s=T))
+                      dict(drive=drive, amplitude=amp, f0_hz=f0, f1_hz=f1, duration_s=T,
+                           head_kp=head_kp, head_kd=head_kd))
 
 
 def _trapezoid(dist: float, v: float, a: float, Ts: float) -> np.ndarray:
@@ -468,6 +484,10 @@ def simulate(experiment: Experiment, machine: Machine, options=None, nominal: Ma
     m_axis = np.array([nom.Me / nom.kx, 0.5 * nom.Mt / nom.ky, 0.5 * nom.Mt / nom.ky])
     kp = m_axis * w**2
     kd = m_axis * 2 * servo.damping * w
+    if ex.kind == "chirp":  # only the head servo of the program (if any) acts during a sweep
+        kp = np.array([float(ex.settings.get("head_kp", 0.0)), 0.0, 0.0]) + kp
+        kd = np.array([float(ex.settings.get("head_kd", 0.0)), 0.0, 0.0]) + kd
+        bw = 1.0 if kp[0] > 0 or bw > 0 else 0.0
     Ts = ex.Ts
     # reference velocity and acceleration by central differences of the program
     rv = np.gradient(ex.ref, Ts, axis=0)

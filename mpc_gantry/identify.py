@@ -791,28 +791,57 @@ def linear_model(p: dict[str, float], x_bar_m: float) -> tuple[np.ndarray, ...]:
     return M, C, K, B
 
 
-def _discrete_position_frf(p: dict, x_bar_m: float, drive: int, f: np.ndarray,
-                           Ts: float) -> np.ndarray:
-    """Sampled (ZOH) response from drive input to the same drive's position, at ``f`` [Hz]."""
+def _discrete_position_frf(p: dict, x_bar_m: float, drive: int, f: np.ndarray, Ts: float,
+                           head_kp: float = 0.0, head_kd: float = 0.0) -> np.ndarray:
+    """Sampled (ZOH) response from drive input to the same drive's position, at ``f`` [Hz].
+
+    With ``head_kp, head_kd`` > 0 the head is held by the discrete PD
+    ``u_x,k = -kp x_k - kd (x_k - x_k-1) / Ts`` (deviations from x_bar), modelled exactly.
+    """
     from scipy.linalg import expm
 
     M, C, K, B = linear_model(p, x_bar_m)
     Minv = np.linalg.inv(M)
     A = np.block([[np.zeros((3, 3)), np.eye(3)], [-Minv @ K, -Minv @ C]])
-    b = np.concatenate([np.zeros(3), Minv @ B[:, drive]])
+    Bc = np.vstack([np.zeros((3, 3)), Minv @ B])
     sign = -1.0 if drive == 1 else 1.0
     c = np.concatenate([[0.0, 1.0, sign * p["L"]], np.zeros(3)])
-    aug = np.zeros((7, 7))
+    aug = np.zeros((9, 9))
     aug[:6, :6] = A * Ts
-    aug[:6, 6] = b * Ts
+    aug[:6, 6:] = Bc * Ts
     E = expm(aug)
-    Ad, bd = E[:6, :6], E[:6, 6]
+    Ad, Bd = E[:6, :6], E[:6, 6:]
+    bd = Bd[:, drive]
+    if head_kp > 0 or head_kd > 0:
+        cx = np.zeros(6)
+        cx[0] = 1.0
+        # state (x_k, x_m at k-1); the head input is a feedback of the head encoder
+        Acl = np.zeros((7, 7))
+        Acl[:6, :6] = Ad - np.outer(Bd[:, 0], (head_kp + head_kd / Ts) * cx)
+        Acl[:6, 6] = Bd[:, 0] * head_kd / Ts
+        Acl[6, :6] = cx
+        Ad = Acl
+        bd = np.concatenate([bd, [0.0]])
+        c = np.concatenate([c, [0.0]])
     # eigen-decomposition makes evaluating many frequencies cheap
     lam, V = np.linalg.eig(Ad)
     cv = c @ V
     vb = np.linalg.solve(V, bd)
     z = np.exp(2j * np.pi * f * Ts)
     return (cv * vb) @ (1.0 / (z[None, :] - lam[:, None]))
+
+
+def _head_gains(lg: MeasuredLog) -> tuple[float, float]:
+    """Head servo gains of a chirp log (``head_kp`` [A/m], ``head_kd`` [A s/m]; 0 if free)."""
+    try:
+        kp = float(lg.settings.get("head_kp", 0.0))
+        kd = float(lg.settings.get("head_kd", 0.0))
+    except (TypeError, ValueError) as exc:
+        raise InputError("head_kp/head_kd", lg.settings, "numbers in the log header",
+                         lg.source) from exc
+    if not (math.isfinite(kp) and math.isfinite(kd) and kp >= 0 and kd >= 0):
+        raise InputError("head_kp/head_kd", (kp, kd), "finite gains >= 0", lg.source)
+    return kp, kd
 
 
 @dataclass(frozen=True)
@@ -928,7 +957,8 @@ def fit_chirp(logs: list[MeasuredLog], cp: ControlParams, known: dict[str, float
         p = params(z)
         out = []
         for dd in data:
-            G = _discrete_position_frf(p, dd.log.x_bar_m, dd.drive, dd.freqs_hz, dd.log.Ts)
+            G = _discrete_position_frf(p, dd.log.x_bar_m, dd.drive, dd.freqs_hz, dd.log.Ts,
+                                       *_head_gains(dd.log))
             r = np.log(G / dd.frf_pos)
             w = np.sqrt(dd.coherence / np.maximum(1 - dd.coherence, 1e-3))
             out += [w * r.real, w * (np.angle(G / dd.frf_pos))]
@@ -1367,7 +1397,8 @@ def identify(logs: list[MeasuredLog], base: Machine, name: str | None = None,
     for lg in validation_logs or []:
         if lg.experiment == "chirp":
             dd = _chirp_data(lg, cp, s)
-            G = _discrete_position_frf(lumped, lg.x_bar_m, dd.drive, dd.freqs_hz, lg.Ts)
+            G = _discrete_position_frf(lumped, lg.x_bar_m, dd.drive, dd.freqs_hz, lg.Ts,
+                                       *_head_gains(lg))
             err = np.abs(np.log(G / dd.frf_pos))
             res.validation.append(dict(file=lg.source, experiment=lg.experiment,
                                        median_abs_log_error=float(np.median(err))))

@@ -25,11 +25,12 @@ FIT_FILES = ("fit_report.html", "fit.json", "machine.toml")
 
 
 def _plot_bode(res, dd) -> Plot:
-    from mpc_gantry.identify import _discrete_position_frf, anti_resonance
+    from mpc_gantry.identify import _discrete_position_frf, _head_gains, anti_resonance
 
     f = dd.freqs_hz
     w = 2j * np.pi * f
-    G = _discrete_position_frf(res.lumped, dd.log.x_bar_m, dd.drive, f, dd.log.Ts)
+    G = _discrete_position_frf(res.lumped, dd.log.x_bar_m, dd.drive, f, dd.log.Ts,
+                               *_head_gains(dd.log))
     fig = _new_figure(7.5, 5.0)
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     ax1.semilogx(f, 20 * np.log10(np.abs(w * dd.frf_pos)), ".", ms=2, label="measured (H1)")

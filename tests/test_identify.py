@@ -230,6 +230,28 @@ def test_log_round_trip_csv_and_npz(laser, tmp_path):
         assert back.x_bar_m == pytest.approx(lg.x_bar_m)
 
 
+def test_round_trip_with_the_head_servo_held_during_the_chirps(laser, tmp_path):
+    # Yuan holds the X motor during the sweep: a 10 Hz PD on the head, modelled in the fit from
+    # the gains in the log header (which must survive the CSV round trip)
+    true, nominal, logs, _res = laser
+    cp = true.control_params()
+    chirps = []
+    for i, x in enumerate((0.0, -0.66)):
+        lg = _log(ex.chirp(nominal, x_bar_m=x, drive=2, head_hold_hz=10.0), true, nominal,
+                  40 + i, f"held_{x}.csv")
+        chirps.append(load_log(save_log(lg, tmp_path / f"held_{i}.csv")))
+    assert chirps[0].settings["head_kp"] > 0 and chirps[0].settings["head_kd"] > 0
+    res = identify(logs[:2] + chirps, nominal)
+    for k in ("J0", "kr"):
+        assert _rel(res.estimates[k].value, getattr(cp, k)) < 0.02
+    ident = res.machine()
+    for x in (0.0, -0.66):
+        for drive in (1, 2):
+            a_true = GantryPlant(true, 1e-3).frequency_response(x, drive=drive).anti_resonance_hz
+            a_id = GantryPlant(ident, 1e-3).frequency_response(x, drive=drive).anti_resonance_hz
+            assert abs(a_id - a_true) < 0.5
+
+
 def test_chirps_alone_warn_about_what_they_cannot_see(laser):
     _t, nominal, logs, _res = laser
     res = identify([lg for lg in logs if lg.experiment == "chirp"], nominal)
