@@ -200,6 +200,15 @@ def chirp(machine: Machine, x_bar_m: float = 0.0, drive: int = 1, amplitude: flo
     if f1 <= f0:
         raise InputError("f1_hz", f1_hz, f"greater than f0_hz = {f0:g} Hz")
     T = _check_pos("duration_s", duration_s, "s", 3600.0)
+    # open loop, the beam moves like a free mass at the start of the sweep: amplitude of
+    # ky i / (Mt w0^2) [m]; it must stay well inside the Y travel
+    _, (ylo, yhi) = machine.travel()
+    excursion = amp * cp.ky / (cp.Mt * (2 * math.pi * f0) ** 2)
+    if excursion > 0.25 * (yhi - ylo):
+        f_ok = math.sqrt(amp * cp.ky / (cp.Mt * 0.25 * (yhi - ylo))) / (2 * math.pi)
+        raise InputError("f0_hz", f0_hz, f">= {f_ok:.3g} Hz at this amplitude (the open-loop "
+                         f"beam would swing {excursion:.3g} m at {f0:g} Hz, more than a quarter "
+                         "of the Y travel), or a smaller amplitude")
     n = int(round(T / Ts))
     t = np.arange(n) * Ts
     k = math.log(f1 / f0) / T

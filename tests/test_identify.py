@@ -329,6 +329,9 @@ def test_generator_input_checks():
         ex.chirp(m, f0_hz=50.0, f1_hz=10.0)
     with pytest.raises(InputError, match="speeds"):
         ex.beam_motion(m, speeds=(0.1,))
+    # ETEL: 600 N open loop at 0.5 Hz would swing the 53.8 kg beam by 1.1 m on a 0.45 m travel
+    with pytest.raises(InputError, match="swing"):
+        ex.chirp(load_machine("etel_hgantry"), f0_hz=0.5)
 
 
 # ---- CLI -----------------------------------------------------------------------------------------
