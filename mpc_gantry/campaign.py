@@ -427,7 +427,8 @@ def _sample_path(kind: str, rng: np.random.Generator, env: dict) -> dict:
     if kind == "random":
         n = int(rng.integers(2, 6))
         xs = rng.uniform(xc - half * 0.8, xc + half * 0.8, size=n + 1)
-        ys = np.cumsum(rng.uniform(-0.04, 0.04, size=n + 1))
+        y_lo, y_hi = env["y_range_m"]
+        ys = np.clip(np.cumsum(rng.uniform(-0.04, 0.04, size=n + 1)), y_lo + m, y_hi - m)
         bulges = [float(b) if rng.random() < 0.5 else 0.0 for b in rng.uniform(-0.4, 0.4, n)]
         # an arc bulges out by up to |chord| * bulge / 2: keep the head inside the range
         pts = np.column_stack([xs, ys])
@@ -484,6 +485,21 @@ def perturbed_machine(machine, factors: dict):
 
 
 # ----------------------------------------------------------------------------------- faults
+
+
+def measurement_ranges(machine, margin_m: float = 0.05):
+    """Plausible encoder ranges ``(x_range, y_range)`` [m] for :class:`MeasurementGuard`.
+
+    The head encoder reads ``x_m`` (the head travel); the drive encoders read
+    ``y_N -/+ L sin(theta)`` with ``y_N = y_tool + d``, so their range is the beam travel widened
+    by the head offset ``|d|`` (0.075 m on the Garcia machine: a range without it rejects valid
+    readings at the end of the travel). ``margin_m`` [m] on top: the guard catches garbage and
+    glitches, not small overtravel.
+    """
+    (x_lo, x_hi), (y_lo, y_hi) = machine.travel()
+    d = abs(machine.control_params().d)
+    return ((x_lo - margin_m, x_hi + margin_m),
+            (y_lo - d - margin_m, y_hi + d + margin_m))
 
 
 class MeasurementGuard:
@@ -710,12 +726,10 @@ def _run_one(spec: RunSpec, scenario, bank_dir: str, env: dict) -> dict:
                         noise_std_m=spec.noise_std_m, input_delay_steps=spec.input_delay_steps,
                         seed=spec.seed, substeps=scenario.plant.substeps)
     plant = GantryPlant(plant_machine, scenario.Ts, opts)
-    (tx_lo, tx_hi), (ty_lo, ty_hi) = machine.travel()
     f = spec.fault
     inject = {k: ("nan" if i % 2 == 0 else "range")
               for i, k in enumerate(f.bad_measurement_steps)}
-    guard = MeasurementGuard(plant, (tx_lo - 0.05, tx_hi + 0.05), (ty_lo - 0.05, ty_hi + 0.05),
-                             inject)
+    guard = MeasurementGuard(plant, *measurement_ranges(machine), inject=inject)
     sim_plant: Any = guard
     if f.kick_step is not None:
         sim_plant = _Kicker(guard, f.kick_step, f.kick_mps)

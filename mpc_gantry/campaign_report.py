@@ -66,7 +66,7 @@ def _plot_ratio(records: list) -> bytes | None:
 
     ratio = np.array([r["ratio_to_bound"] for r in rs])
     nb = min(30, max(5, len(ratio) // 2))
-    if ratio.max() > 10 and ratio.min() > 0:
+    if ratio.max() > 10 and ratio.min() > 0 and ratio.max() > 1.01 * ratio.min():
         # broken runs can be orders of magnitude over the bound: log bins keep both visible
         ax.hist(ratio, bins=np.geomspace(ratio.min(), ratio.max(), nb + 1), color="#4878a8")
         ax.set_xscale("log")

@@ -208,6 +208,29 @@ def test_fault_responses_are_logged(bank):
     assert kicked["outcome"] != "certified"
 
 
+@pytest.mark.parametrize("name", ["yuan2019_laser", "etel_hgantry"])
+def test_measurement_guard_ranges_hold_valid_readings(name):
+    from mpc_gantry.campaign import MeasurementGuard, measurement_ranges
+    from mpc_gantry.plant import GantryPlant, PlantOptions
+
+    m = load_machine(name)
+    cp = m.control_params()
+    (x_lo, x_hi), (y_lo, y_hi) = m.travel()
+    plant = GantryPlant(m, 1e-3, PlantOptions(quantise=True))
+    guard = MeasurementGuard(plant, *measurement_ranges(m), inject={2: "nan", 3: "range"})
+    # the tool at the end of both travels: the drive encoders read y_N = y + d
+    for x, y in ((x_hi, y_hi), (x_lo, y_lo)):
+        plant.reset([x, y + cp.d, 0.0])
+        meas = guard.measure()
+        assert guard.rejected == 0 and meas.x_m == pytest.approx(x, abs=1e-6)
+    held = guard.step([0.0, 0.0, 0.0])  # k = 1: valid
+    assert guard.rejected == 0
+    for _ in range(2):  # k = 2 (NaN), k = 3 (out of range): both rejected, last valid held
+        assert guard.step([0.0, 0.0, 0.0]) is held
+    assert guard.rejected == 2 and len(guard.events) == 2
+    assert guard.step([0.0, 0.0, 0.0]) is not held and guard.rejected == 2
+
+
 def test_corrupted_bank(bank, tmp_path):
     sc, env = bank["sc"], bank["env"]
     bad = tmp_path / "bank"
