@@ -19,7 +19,7 @@ Yuan's coordinates and input order (``x_m``, ``y_1``, ``y_2``; ``i_x``, ``i_1``,
     and rates).
 
 Motion programs are position references; :func:`simulate` runs them on the high-fidelity
-:class:`~mpc_gantry.plant.GantryPlant` under an independent-axis PD loop with mass feedforward (the
+:class:`~mpc_gantry.plant.GantryPlant` under an independent-axis PID loop with mass feedforward (the
 kind of servo a commissioning engineer has before a model exists) and logs what a real machine
 would log: time, the three encoder readings and the applied currents (forces). On a real machine the
 same reference file (:meth:`Experiment.to_csv`) is fed to the machine's own servo.
@@ -342,7 +342,7 @@ def _default_theta_max(machine: Machine) -> float:
 
 
 def rotation_hold(machine: Machine, theta_max_rad: float | None = None, n_angles: int = 9,
-                  hold_s: float = 0.6, ramp_s: float = 0.3, x_bar_m: float = 0.0,
+                  hold_s: float = 0.8, ramp_s: float = 0.3, x_bar_m: float = 0.0,
                   Ts: float = 1e-3) -> Experiment:
     """Beam rotated to fixed angles in ``[-theta_max, theta_max]`` and held (Garcia sec. 2.4).
 
@@ -435,7 +435,7 @@ def rotation_motion(machine: Machine, rates=(0.1, 0.2, 0.4), accel: float = 4.0,
 
 @dataclass(frozen=True)
 class ServoSettings:
-    """Independent-axis PD servo used to run motion programs on the simulator.
+    """Independent-axis PID servo used to run motion programs on the simulator.
 
     Attributes
     ----------
@@ -508,10 +508,23 @@ def simulate(experiment: Experiment, machine: Machine, options=None, nominal: Ma
     prev = meas.copy()
     # log row k: readings at t_k and the input applied (held) from t_k to t_k+1
     ff_mass = np.zeros(3) if ex.kind == "chirp" else m_axis
+    # integral action (corner at bandwidth / 4) on the motion programs: a stiff beam joint (the
+    # laser's kr) needs far more force to hold an angle than a PD's position error gives
+    ki = np.zeros(3) if ex.kind == "chirp" else kp * w / 4
+    integ = np.zeros(3)
+    # joint-stiffness feedforward from the nominal kr: F_2 = -F_1 = kr theta_ref / L holds the
+    # reference angle statically (the integral action removes what the nominal kr gets wrong)
+    th_ref = np.arcsin(np.clip((ex.ref[:, 2] - ex.ref[:, 1]) / (2 * nom.L), -1.0, 1.0))
+    u_k = np.zeros((n, 3))
+    if ex.kind != "chirp":
+        u_k[:, 2] = nom.kr * th_ref / (nom.L * nom.ky)
+        u_k[:, 1] = -u_k[:, 2]
     for k in range(n):
         vel = (meas - prev) / Ts
+        err = ex.ref[k] - meas
+        integ += err * Ts
         u = ex.u_ff[k] + (0.0 if bw == 0 else
-                          kp * (ex.ref[k] - meas) + kd * (rv[k] - vel) + ff_mass * ra[k])
+                          kp * err + ki * integ + kd * (rv[k] - vel) + ff_mass * ra[k] + u_k[k])
         prev = meas
         log_y[k] = meas
         meas = plant.step(u).as_array()

@@ -498,10 +498,11 @@ def _require_speeds(samples, idx: int, field_: str, s: IdentifySettings, setting
     all_v = np.concatenate([smp["v"][:, idx] for smp in samples])
     plateaus = _plateau_speeds(all_v, v_min)
     if plateaus.size < 2 or plateaus.max() < 1.5 * plateaus.min():
+        example = "0.1 and 0.4 rad/s" if idx == 2 else "0.1 and 0.5 m/s"
         raise InputError(field_, f"{plateaus.size} distinct plateau speed(s)",
-                         "runs at >= 2 clearly different constant speeds (e.g. 0.05 and 0.3 m/s) "
-                         "so that viscous and Coulomb friction separate",
-                         samples[0]["log"].source)
+                         f"runs at >= 2 clearly different constant speeds (e.g. {example}) "
+                         "so that viscous and Coulomb friction separate (a stroke too short for "
+                         "the speed gives no plateau)", samples[0]["log"].source)
     return v_min
 
 
@@ -663,8 +664,7 @@ def fit_rotation_hold(logs: list[MeasuredLog], cp: ControlParams, Me: float, Md:
         T = _theta_torque(m, cp)
         rate = np.abs(m["v"][:, 2])
         th = m["q"][:, 2]
-        span = max(float(np.ptp(th)), 1e-12)
-        rest = rate < 0.02 * span / 0.3  # far slower than the ramps between the holds
+        rest = rate < 0.05 * max(float(np.max(rate)), 1e-30)  # far slower than the ramps
         n_min = int(0.2 / m["log"].Ts)
         k = 0
         n = rest.size
@@ -683,7 +683,8 @@ def fit_rotation_hold(logs: list[MeasuredLog], cp: ControlParams, Me: float, Md:
             k = j
     th_pts_a, T_pts_a = np.array(th_pts), np.array(T_pts)
     src = logs[0].source
-    distinct = np.unique(np.round(th_pts_a / (np.ptp(th_pts_a) + 1e-30) * 20)).size
+    distinct = (np.unique(np.round(th_pts_a / (np.ptp(th_pts_a) + 1e-30) * 20)).size
+                if th_pts_a.size else 0)
     if th_pts_a.size < 3 or distinct < 3:
         raise InputError("rotation_hold", f"{th_pts_a.size} hold plateau(s)",
                          ">= 3 holds at different angles, each at rest for >= 0.2 s (e.g. -theta, "
@@ -1380,7 +1381,16 @@ def identify(logs: list[MeasuredLog], base: Machine, name: str | None = None,
         if abs(a.value - b.value) > 3 * math.hypot(a.se, b.se):
             warnings.append(f"by1 = {a.value:.4g}, by2 = {b.value:.4g} N s/m differ, but the 'yuan'"
                             " schema has one b_y: their mean is written")
+    advice = {"Me": "head_motion runs with longer constant-acceleration ramps",
+              "Mt": "beam_motion runs with longer constant-acceleration ramps",
+              "J0": "chirps through the anti-resonance (or rotation_motion with larger angular "
+                    "accelerations)",
+              "kr": "rotation_hold over a wider angle range, or chirps through the resonance"}
     for k in ("Me", "Mt", "J0", "kr"):
+        if k in est and not est[k].se <= 0.05 * abs(est[k].value):
+            raise InputError(k, f"{est[k].value:.4g} +- {est[k].se:.2g} {est[k].unit}",
+                             f"a value these runs determine to 5 % (1 sigma); record {advice[k]}",
+                             est[k].files[0] if est[k].files else None)
         if k in est and est[k].value <= 0:
             raise InputError(k, est[k].value, "a positive identified value: the logs do not "
                              "determine it (check the channel order and the sign of the currents)",

@@ -252,6 +252,17 @@ def test_round_trip_with_the_head_servo_held_during_the_chirps(laser, tmp_path):
             assert abs(a_id - a_true) < 0.5
 
 
+def test_laser_stiffness_from_holds_agrees_with_the_chirp(laser):
+    # G's fixed-angle holds on the stiff laser joint (theta up to 54 urad, 80 um between drives)
+    true, nominal, logs, res = laser
+    hold = _log(ex.rotation_hold(nominal, n_angles=5), true, nominal, 50, "hold.csv")
+    res_h = identify([*logs[:2], hold], nominal)
+    kr = res_h.estimates["kr"]
+    assert kr.experiment.startswith("rotation_hold")
+    assert _rel(kr.value, true.control_params().kr) < 0.02
+    assert _rel(kr.value, res.estimates["kr"].value) < 0.02
+
+
 def test_chirps_alone_warn_about_what_they_cannot_see(laser):
     _t, nominal, logs, _res = laser
     res = identify([lg for lg in logs if lg.experiment == "chirp"], nominal)
