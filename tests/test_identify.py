@@ -332,6 +332,20 @@ def test_refuses_single_speed_motion_and_too_few_holds():
         identify([lg], m)
 
 
+def test_refuses_a_mass_the_run_does_not_determine():
+    # gentle ramps (0.5 m/s^2) and a noisy current channel (1.5 A rms): Me to only ~8 %
+    m = load_machine("yuan2019_laser")
+    d = ex.simulate(ex.head_motion(m, speeds=(0.1, 0.2), accel=0.5, span_m=0.3), m,
+                    PlantOptions(seed=1))
+    rng = np.random.default_rng(0)
+    d["u_x"] = d["u_x"] + rng.normal(0.0, 1.5, d["u_x"].size)
+    with pytest.raises(InputError, match="Me.*determine to 5 %.*head_motion"):
+        identify([log_from_dict(d, "noisy.csv")], m)
+    d["u_x"] = d["u_x"] * 0.0 + rng.normal(0.0, 1.5, d["u_x"].size)  # pure noise: no fit either
+    with pytest.raises(InputError):
+        identify([log_from_dict(d, "noise_only.csv")], m)
+
+
 def test_generator_input_checks():
     m = load_machine("yuan2019_laser")
     with pytest.raises(InputError, match="x_bar_m"):
