@@ -254,6 +254,17 @@ def _cycles(span: float, speeds, accel: float, Ts: float, pause_s: float = 0.2) 
     return np.concatenate([-lead, *parts, lead - span / 2])
 
 
+def _check_plateaus(speeds: tuple[float, ...], accel: float, span: float, name: str,
+                    unit: str) -> None:
+    # each move must cruise for at least 30 % of its stroke, or there is no constant-speed data
+    v_ok = math.sqrt(0.7 * span * accel)
+    bad = [v for v in speeds if v > v_ok]
+    if bad:
+        raise InputError(name, list(speeds), f"speeds <= {v_ok:.3g} {unit} for this stroke "
+                         f"({span:.3g}) and acceleration ({accel:g}); {bad} would have no "
+                         "constant-speed plateau: lower them or raise the acceleration")
+
+
 def _speeds(speeds, name: str) -> tuple[float, ...]:
     try:
         vals = tuple(float(v) for v in speeds)
@@ -294,6 +305,7 @@ def beam_motion(machine: Machine, speeds=(0.1, 0.2, 0.3, 0.5), accel: float = 2.
     vs = _speeds(speeds, "speeds")
     a = _check_pos("accel", accel, "m/s^2", 100.0)
     Ts = _check_pos("Ts", Ts, "s", 0.1)
+    _check_plateaus(vs, a, span, "speeds", "m/s")
     y = _cycles(span, vs, a, Ts) + 0.5 * (ylo + yhi)
     n = y.size
     ref = np.column_stack([np.full(n, x_bar_m), y, y])
@@ -328,6 +340,7 @@ def head_motion(machine: Machine, speeds=(0.1, 0.2, 0.3, 0.5), accel: float = 2.
     vs = _speeds(speeds, "speeds")
     a = _check_pos("accel", accel, "m/s^2", 100.0)
     Ts = _check_pos("Ts", Ts, "s", 0.1)
+    _check_plateaus(vs, a, span, "speeds", "m/s")
     x = _cycles(span, vs, a, Ts) + 0.5 * (xlo + xhi)
     n = x.size
     ref = np.column_stack([x, np.zeros(n), np.zeros(n)])
@@ -425,6 +438,7 @@ def rotation_motion(machine: Machine, rates=(0.1, 0.2, 0.4), accel: float = 4.0,
     rs = _speeds(rates, "rates")
     a = _check_pos("accel", accel, "rad/s^2", 1e4)
     Ts = _check_pos("Ts", Ts, "s", 0.1)
+    _check_plateaus(rs, a, 2 * th_max, "rates", "rad/s")
     th = _cycles(2 * th_max, rs, a, Ts)
     n = th.size
     ys = cp.L * np.sin(th)

@@ -1469,7 +1469,11 @@ def _cmd_experiments(args) -> int:
         "rotation_hold": lambda: [ex.rotation_hold(machine)],
         "rotation_motion": lambda: [ex.rotation_motion(machine)],
     }
-    kinds = args.kinds or list(progs)
+    # defaults: what identifies each kind of machine (the laser's stiff joint leaves rotation
+    # cycles no measurable inertia torque; chirps are validated on the laser only)
+    default = (["chirp", "beam_motion", "head_motion", "rotation_hold"] if machine.kind == "yuan"
+               else ["beam_motion", "head_motion", "rotation_hold", "rotation_motion"])
+    kinds = args.kinds or default
     for k in kinds:
         if k not in progs:
             raise InputError("--kinds", k, f"one of {list(progs)}")

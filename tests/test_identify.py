@@ -354,6 +354,9 @@ def test_generator_input_checks():
         ex.chirp(m, f0_hz=50.0, f1_hz=10.0)
     with pytest.raises(InputError, match="speeds"):
         ex.beam_motion(m, speeds=(0.1,))
+    # the laser's stiff joint allows 54 urad: 0.1 rad/s has no plateau in a 107 urad stroke
+    with pytest.raises(InputError, match="no constant-speed plateau"):
+        ex.rotation_motion(m)
     # ETEL: 600 N open loop at 0.5 Hz would swing the 53.8 kg beam by 1.1 m on a 0.45 m travel
     with pytest.raises(InputError, match="swing"):
         ex.chirp(load_machine("etel_hgantry"), f0_hz=0.5)
