@@ -48,8 +48,11 @@ def _plot_bode(res, dd) -> Plot:
     title = f"Chirp, drive {dd.drive}, x_bar_m = {dd.log.x_bar_m:g} m"
     cap = (f"Drive {dd.drive} input to drive {dd.drive} velocity, measured (H1 estimate of the "
            f"position response times j omega) and fitted; excited band {dd.band_hz[0]:.3g}-"
-           f"{dd.band_hz[1]:.3g} Hz; fitted anti-resonance {ar:.3f} Hz (dotted), resonance "
-           f"{res_hz:.3f} Hz. File {Path(dd.log.source).name}.")
+           f"{dd.band_hz[1]:.3g} Hz; anti-resonance of the identified model with the head free "
+           f"(as GantryPlant.frequency_response) {ar:.3f} Hz (dotted), resonance {res_hz:.3f} Hz"
+           + ("; the measured response has the head servo-held (modelled in the fit)"
+              if _head_gains(dd.log)[0] > 0 else "")
+           + f". File {Path(dd.log.source).name}.")
     return Plot(f"bode-{dd.drive}-{dd.log.x_bar_m:g}", title, cap, _png(fig))
 
 
