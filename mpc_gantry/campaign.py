@@ -606,35 +606,6 @@ def _limit_iterations(mpc, steps: set[int]) -> None:
         runner.solve = solve
 
 
-class _KeepEvents:
-    """Controller adapter that carries the events of ``control()`` into ``observe()``.
-
-    :func:`~mpc_gantry.simulation.simulate` merges the two reports with ``{**info, **post}``,
-    so the ``events`` of ``observe()`` (always present) replace those of ``control()`` (solver
-    fallbacks, recovery law, set exits); this adapter hands both on.
-    """
-
-    def __init__(self, ctrl):
-        self._ctrl = ctrl
-        self.name = ctrl.name
-        self._ev: list = []
-
-    def reset(self, traj, machine) -> None:
-        self._ctrl.reset(traj, machine)
-
-    def control(self, fb):
-        u, info = self._ctrl.control(fb)
-        info = dict(info)
-        self._ev = list(info.pop("events", []))
-        return u, info
-
-    def observe(self, fb_next) -> dict:
-        post = dict(self._ctrl.observe(fb_next))
-        post["events"] = self._ev + list(post.get("events", []))
-        self._ev = []
-        return post
-
-
 # ----------------------------------------------------------------------------------- one run
 
 _PAIR_CACHE: dict = {}
@@ -746,7 +717,7 @@ def _run_one(spec: RunSpec, scenario, bank_dir: str, env: dict) -> dict:
                     Path(marker).touch()
                 os._exit(86)  # simulates a worker killed mid-run (no cleanup, no result)
 
-    res = simulate(sim_plant, _KeepEvents(ctrl), traj, machine, progress=progress)
+    res = simulate(sim_plant, ctrl, traj, machine, progress=progress)
     log = res.log
     verdict, reasons = judge(pair, res, scenario, bound)
     ux = np.asarray(log["util_x"], float)
