@@ -41,7 +41,6 @@ import hashlib
 import json
 import math
 import os
-import tempfile
 import time
 import traceback
 from collections.abc import Callable, Sequence
@@ -52,6 +51,7 @@ from typing import Any
 import numpy as np
 
 from mpc_gantry.errors import CacheError, InputError
+from mpc_gantry.fileio import write_atomic
 
 CAMPAIGN_SCHEMA_VERSION = 1
 PATH_KINDS = ("scenario", "circle", "rounded_rect", "figure_eight", "random")
@@ -291,20 +291,7 @@ def _plain(x: Any) -> Any:
 
 def write_json_atomic(path: Path, data: Any) -> None:
     """Write ``data`` as JSON to ``path`` atomically (temp file in the same dir, fsync, replace)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(_plain(data), indent=1, sort_keys=True, allow_nan=False)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_atomic(path, json.dumps(_plain(data), indent=1, sort_keys=True, allow_nan=False))
 
 
 def envelope(scenario, pair, margin_m: float = 2e-3) -> dict:

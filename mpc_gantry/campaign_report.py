@@ -9,12 +9,11 @@ from __future__ import annotations
 
 import base64
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from mpc_gantry.fileio import write_atomic
 from mpc_gantry.report import _e, _jsonable, _new_figure, _num, _png, _table
 
 COVERAGE = (
@@ -37,17 +36,7 @@ td.num{text-align:right;font-family:monospace}.ok{color:#070}.bad{color:#b00;fon
 
 
 def _write_atomic(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_atomic(path, data)
 
 
 def _counted(records: list) -> list:

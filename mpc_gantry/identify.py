@@ -61,6 +61,7 @@ import numpy as np
 
 from mpc_gantry.errors import InputError
 from mpc_gantry.experiments import EXPERIMENT_KINDS, LOG_COLUMNS, write_csv_atomic
+from mpc_gantry.fileio import write_atomic
 from mpc_gantry.machines import ControlParams, Machine, load_machine, machine_from_dict
 
 __all__ = ["Estimate", "IdentificationResult", "IdentifySettings", "MeasuredLog", "fit_beam",
@@ -1239,19 +1240,7 @@ def machine_toml_text(document: dict) -> str:
 
 
 def _write_atomic(path: Path, text: str) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return write_atomic(path, text)
 
 
 def write_machine_toml(result: IdentificationResult, path: str | os.PathLike) -> Path:

@@ -493,7 +493,7 @@ def _compute_once(problem: AxisProblem, systems: list, S, C, algorithm: str, gro
             f"({seed.status}: {seed.message})"
         )
     if algorithm == "grow" and grow_iterations > 0:
-        grown = grow_rci(systems, S, seed, C=C, max_iter=grow_iterations)
+        grown = grow_rci(systems, S, seed, C=C, max_iter=grow_iterations, time_budget_s=120.0)
         if grown.rci and grown.status in ("converged", "stopped"):
             res = grown
     elif algorithm == "max":
