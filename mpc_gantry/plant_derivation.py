@@ -32,8 +32,6 @@ The numeric plant uses a module generated from these expressions once
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -417,19 +415,9 @@ def write_generated_module(path: str | Path | None = None) -> Path:
     Path
     """
     target = Path(path) if path is not None else Path(__file__).with_name("plant_generated.py")
-    text = generate_module_source()
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=".plant_generated.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return target
+    from mpc_gantry.fileio import write_atomic
+
+    return write_atomic(target, generate_module_source())
 
 
 if __name__ == "__main__":
