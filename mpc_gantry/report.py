@@ -944,14 +944,16 @@ def _section_disturbance(cert, s: dict) -> str:
 
 def _section_achieved(cert, s: dict) -> str:
     a, b = s["achieved"], cert.pair.bounds
+    cp = cert.machine.control_params()
+    # force-input machines (force constant 1 N per unit) command newtons, not amperes
+    force_input = cp.kx == 1.0 and cp.ky == 1.0
     rows = [
         ["|e_x|", _num(a["max_abs_ex_m"], 1e3), _num(b.ex, 1e3), "mm"],
         ["|e_y|", _num(a["max_abs_ey_m"], 1e3), _num(b.ey, 1e3), "mm"],
         ["contour error", _num(a["max_contour_error_m"], 1e3), _num(cert.bound, 1e3), "mm"],
         ["|theta|", _num(a["max_abs_theta_rad"], 1e6), _num(b.theta, 1e6), "µrad"],
-        ["|current|", _num(a.get("max_abs_current_A")),
-         _num(max(cert.machine.control_params().ix_max, cert.machine.control_params().iy_max)),
-         "A (limit)"],
+        ["|force|" if force_input else "|current|", _num(a.get("max_abs_current_A")),
+         _num(max(cp.ix_max, cp.iy_max)), "N (limit)" if force_input else "A (limit)"],
     ]
     st = s["solve_time_s"]
     Ts = cert.scenario.Ts
