@@ -429,7 +429,7 @@ def compute_axis(
     rounds = 0
     while True:
         rounds += 1
-        res = _compute_once(problem, [all_systems[i] for i in active], S, C, algorithm,
+        res = _compute_once(problem, active, S, C, algorithm,
                             grow_iterations)
         P = res.P.minimal(C)
         A, b = np.array(P.A), np.array(P.b)
@@ -470,19 +470,32 @@ def compute_axis(
     )
 
 
-def _compute_once(problem: AxisProblem, systems: list, S, C, algorithm: str, grow_iterations: int):
+def _compute_once(
+    problem: AxisProblem, active: list[int], S, C, algorithm: str, grow_iterations: int
+):
     from invariant_sets.rci import grow_rci, max_rci, rpi_inner
 
+    systems = [problem.systems[i] for i in active]
     # The feedback is only a witness for the inner set: if the nominal LQR is too aggressive for
-    # the input limits (or too soft for the disturbance), try softer and stiffer weightings.
+    # the input limits (or too soft for the disturbance), try softer and stiffer weightings; if
+    # one gain for all models cannot hold them (a wide head range changes the coupling), give
+    # each model its own gain and feedforward (the set stays one set, RCI for every model).
     seed = None
     if problem.gain_design:
         mi, vi, ri, Q, R = problem.gain_design
-        for scale in (1.0, 10.0, 100.0, 1000.0, 0.1):
-            K, K_a = tracking_gain(problem.models[mi], vi, ri, Q, R * scale)
-            seed = rpi_inner(systems, S, C, K=K, K_a=K_a)
+        for per_model in (False, True):
+            for scale in (1.0, 10.0, 100.0, 1000.0, 0.1):
+                if per_model:
+                    gains = [tracking_gain(problem.models[i], vi, ri, Q, R * scale) for i in active]
+                    K, K_a = [g[0] for g in gains], [g[1] for g in gains]
+                else:
+                    K, K_a = tracking_gain(problem.models[mi], vi, ri, Q, R * scale)
+                seed = rpi_inner(systems, S, C, K=K, K_a=K_a)
+                if seed.status == "converged":
+                    seed.info["R_scale"] = scale
+                    seed.info["per_model_gains"] = per_model
+                    break
             if seed.status == "converged":
-                seed.info["R_scale"] = scale
                 break
     else:
         seed = rpi_inner(systems, S, C, K=problem.K, K_a=problem.K_a)
