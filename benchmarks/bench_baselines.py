@@ -20,9 +20,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import platform
-import tempfile
 import time
 from pathlib import Path
 
@@ -127,13 +125,9 @@ def settle_ms(r: dict) -> str:
 
 
 def write_json(path: Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        json.dump(data, fh, indent=2)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    from mpc_gantry.fileio import write_atomic
+
+    write_atomic(path, json.dumps(data, indent=2))
 
 
 def main() -> None:

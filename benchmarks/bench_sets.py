@@ -14,10 +14,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import platform
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -161,12 +159,9 @@ def main(argv: list[str] | None = None) -> int:
                "python": platform.python_version(), "machine": platform.machine(),
                "created_unix": time.time(), "rows": rows}
     target = args.out / "bench_sets.json"
-    fd, tmp = tempfile.mkstemp(dir=args.out, prefix=".bench_sets.", suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        json.dump(payload, fh, indent=2, default=float)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, target)
+    from mpc_gantry.fileio import write_atomic
+
+    write_atomic(target, json.dumps(payload, indent=2, default=float))
     print(f"\nwrote {target}")
     return 0
 

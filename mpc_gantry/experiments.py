@@ -27,15 +27,16 @@ same reference file (:meth:`Experiment.to_csv`) is fed to the machine's own serv
 
 from __future__ import annotations
 
+import io
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from mpc_gantry.errors import InputError
+from mpc_gantry.fileio import write_atomic
 from mpc_gantry.machines import Machine
 
 EXPERIMENT_KINDS = ("chirp", "beam_motion", "head_motion", "rotation_hold", "rotation_motion")
@@ -114,22 +115,11 @@ def write_csv_atomic(path: str | os.PathLike, data: np.ndarray, header_lines: li
     -------
     Path
     """
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            for line in header_lines:
-                fh.write(f"# {line}\n")
-            np.savetxt(fh, data, delimiter=",", fmt="%.12g")
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, out)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return out
+    buf = io.StringIO()
+    for line in header_lines:
+        buf.write(f"# {line}\n")
+    np.savetxt(buf, data, delimiter=",", fmt="%.12g")
+    return write_atomic(path, buf.getvalue())
 
 
 def _check_pos(name: str, v: float, unit: str, hi: float = math.inf) -> float:

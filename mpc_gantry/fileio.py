@@ -37,3 +37,65 @@ def write_atomic(path: str | os.PathLike, data: bytes | str) -> Path:
             os.unlink(tmp)
         raise
     return path
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def replace_dir_atomic(out: str | os.PathLike, files: dict[str, bytes]) -> Path:
+    """Replace the directory ``out`` as a whole by one holding exactly ``files``.
+
+    Every file is written and fsynced into a temp directory beside ``out``; the old directory
+    (if any) is moved aside, the new one renamed in, and the old one deleted. A failure before the
+    final rename leaves the old directory untouched and no temp files; if the rename itself fails
+    the old directory is put back.
+
+    Parameters
+    ----------
+    out : path-like
+        Target directory.
+    files : dict of str to bytes
+        File name (no directory part) to content.
+
+    Returns
+    -------
+    Path
+        The target directory.
+    """
+    import shutil
+
+    out = Path(out).absolute()
+    parent = out.parent
+    parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=parent))
+    old: Path | None = None
+    try:
+        for name, data in files.items():
+            with open(tmp / name, "wb") as fh:
+                fh.write(data)
+                fh.flush()
+                os.fsync(fh.fileno())
+        os.chmod(tmp, 0o755)
+        _fsync_dir(tmp)
+        if out.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=parent))
+            os.replace(out, old)  # an empty directory is replaced by the old one
+        try:
+            os.replace(tmp, out)
+        except OSError:
+            if old is not None:
+                os.replace(old, out)
+                old = None
+            raise
+        _fsync_dir(parent)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+        if old is not None and old.exists():
+            shutil.rmtree(old, ignore_errors=True)
+    return out

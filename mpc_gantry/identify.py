@@ -48,10 +48,10 @@ Log convention: row k holds the readings at ``t_k`` and the input applied from `
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
-import tempfile
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -263,19 +263,10 @@ def save_log(log: dict | MeasuredLog, path: str | os.PathLike) -> Path:
     out = Path(path)
     cols = [lg.t, *lg.y.T, *lg.u.T]
     if out.suffix == ".npz":
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".npz", dir=out.parent)
-        os.close(fd)
-        try:
-            np.savez(tmp, **dict(zip(LOG_COLUMNS, cols, strict=True)),
-                     experiment=np.array(lg.experiment), x_bar_m=np.array(lg.x_bar_m))
-            with open(tmp, "rb+") as fh:
-                os.fsync(fh.fileno())
-            os.replace(tmp, out)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-        return out
+        buf = io.BytesIO()
+        np.savez(buf, **dict(zip(LOG_COLUMNS, cols, strict=True)),
+                 experiment=np.array(lg.experiment), x_bar_m=np.array(lg.x_bar_m))
+        return write_atomic(out, buf.getvalue())
     if out.suffix != ".csv":
         raise InputError("path", str(out), "a file name ending in .csv or .npz")
     header = [f"experiment = {lg.experiment}", f"x_bar_m = {lg.x_bar_m!r}"]

@@ -12,13 +12,12 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from mpc_gantry.errors import InputError
+from mpc_gantry.fileio import replace_dir_atomic
 from mpc_gantry.report import Plot, _e, _jsonable, _new_figure, _png, _table
 
 FIT_FILES = ("fit_report.html", "fit.json", "machine.toml")
@@ -164,13 +163,6 @@ def render_fit_html(res, summary: dict, plots: list[Plot]) -> str:
             f"</title><style>{css}</style></head><body>{body}</body></html>\n")
 
 
-def _write_synced(path: Path, data: bytes) -> None:
-    with open(path, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-
-
 def write_fit_report(res, out_dir: str | os.PathLike) -> tuple[Path, Path, Path]:
     """Write ``fit_report.html``, ``fit.json`` and ``machine.toml`` into ``out_dir`` atomically.
 
@@ -205,28 +197,9 @@ def write_fit_report(res, out_dir: str | os.PathLike) -> tuple[Path, Path, Path]
     text_toml = machine_toml_text(res.document)
     machine_from_dict(tomllib.loads(text_toml), source=str(out / "machine.toml"))
     text_html = render_fit_html(res, summary, make_fit_plots(res))
-    parent = out.parent
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=parent))
-    old: Path | None = None
-    try:
-        _write_synced(tmp / "fit.json", text_json.encode("utf-8"))
-        _write_synced(tmp / "fit_report.html", text_html.encode("utf-8"))
-        _write_synced(tmp / "machine.toml", text_toml.encode("utf-8"))
-        os.chmod(tmp, 0o755)
-        if out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=parent))
-            os.replace(out, old)
-        try:
-            os.replace(tmp, out)
-        except OSError:
-            if old is not None:
-                os.replace(old, out)
-                old = None
-            raise
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
-        if old is not None and old.exists():
-            shutil.rmtree(old, ignore_errors=True)
+    replace_dir_atomic(out, {
+        "fit.json": text_json.encode("utf-8"),
+        "fit_report.html": text_html.encode("utf-8"),
+        "machine.toml": text_toml.encode("utf-8"),
+    })
     return out / "fit_report.html", out / "fit.json", out / "machine.toml"

@@ -33,8 +33,6 @@ import io
 import json
 import math
 import os
-import shutil
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import resources
@@ -44,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from mpc_gantry.errors import InputError
+from mpc_gantry.fileio import replace_dir_atomic
 from mpc_gantry.models import MM_S, UM
 
 __all__ = ["PLOTS", "Plot", "load_schema", "make_plots", "render_html", "validate_summary",
@@ -1058,21 +1057,6 @@ def render_html(cert, summary: dict, plots: list[Plot]) -> str:
 # ---- writing ------------------------------------------------------------------------------------
 
 
-def _write_synced(path: Path, data: bytes) -> None:
-    with open(path, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-
-
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 def _check_out_dir(out: Path) -> None:
     if out.exists() and not out.is_dir():
         raise InputError("out_dir", str(out), "a directory (this path is a file)")
@@ -1122,29 +1106,8 @@ def write_report(cert, out_dir: str | os.PathLike) -> tuple[Path, Path]:
     plots = make_plots(cert)
     text_html = render_html(cert, summary, plots)
 
-    parent = out.parent
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=parent))
-    old: Path | None = None
-    try:
-        _write_synced(tmp / "summary.json", text_json.encode("utf-8"))
-        _write_synced(tmp / "report.html", text_html.encode("utf-8"))
-        os.chmod(tmp, 0o755)
-        _fsync_dir(tmp)
-        if out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=parent))
-            os.replace(out, old)  # an empty directory is replaced by the old report
-        try:
-            os.replace(tmp, out)
-        except OSError:
-            if old is not None:
-                os.replace(old, out)
-                old = None
-            raise
-        _fsync_dir(parent)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
-        if old is not None and old.exists():
-            shutil.rmtree(old, ignore_errors=True)
+    replace_dir_atomic(
+        out,
+        {"summary.json": text_json.encode("utf-8"), "report.html": text_html.encode("utf-8")},
+    )
     return out / "report.html", out / "summary.json"
