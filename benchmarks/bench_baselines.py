@@ -26,12 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
-from mpc_gantry import baselines as B
-from mpc_gantry.certify import build_limits, build_path, build_plant
-from mpc_gantry.machines import load_machine
-from mpc_gantry.reference import time_parameterise
-from mpc_gantry.scenario import load_scenario
-from mpc_gantry.simulation import simulate
+from mpc_gantry.control import baselines as B
+from mpc_gantry.machine.parameters import load_machine
+from mpc_gantry.motion.reference import time_parameterise
+from mpc_gantry.workflows.certification import build_limits, build_path, build_plant
+from mpc_gantry.workflows.scenario import load_scenario
+from mpc_gantry.workflows.simulation import simulate
 
 SCENARIOS = ("garcia_point_to_point", "garcia_diagonal", "garcia_ballbar", "yuan2019_circle")
 SETTLE_SAMPLES = 500

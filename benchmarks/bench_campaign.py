@@ -21,7 +21,12 @@ import tempfile
 import time
 from pathlib import Path
 
-from mpc_gantry.campaign import CampaignSettings, Variation, run_campaign, write_json_atomic
+from mpc_gantry.workflows.campaign import (
+    CampaignSettings,
+    Variation,
+    run_campaign,
+    write_json_atomic,
+)
 
 HERE = Path(__file__).resolve().parent
 DEFAULT_SCENARIO = str(HERE.parent / "tests" / "data" / "yuan2019_circle_7seg.toml")

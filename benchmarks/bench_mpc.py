@@ -7,9 +7,9 @@ head position) stand-in axes of ``tests/test_mpc.py`` (real structure, verified 
 loop along a circle-like reference (a_x = -a_max cos, a_y = -a_max sin, 0.5 m/s, 5 m/s^2) under
 random disturbances in W. At every step the same state and preview are handed to
 
-* OSQP direct (:class:`mpc_gantry.mpc.AxisMPC`, the controller actually applied; warm-started),
+* OSQP direct (:class:`mpc_gantry.control.mpc.AxisMPC`, the controller actually applied; warm-started),
 * the same QP in cvxpy solved by OSQP (warm start on) and by Clarabel,
-* the same matrices solved by Clarabel directly (:class:`mpc_gantry.mpc.ClarabelQP`),
+* the same matrices solved by Clarabel directly (:class:`mpc_gantry.control.mpc.ClarabelQP`),
 
 and the OSQP configuration sweep (horizon N, which later rows are carried, warm-start mode, the
 two segment-switching strategies) is run on the same sequences. Times are wall-clock
@@ -44,7 +44,7 @@ sys.path.append(str(ROOT / "tests"))  # the stand-in axes live with the tests
 
 from test_mpc import TS, Problem, beam_standin, head_standin  # noqa: E402
 
-from mpc_gantry.mpc import (  # noqa: E402
+from mpc_gantry.control.mpc import (  # noqa: E402
     AxisModel,
     AxisMPC,
     ClarabelQP,
@@ -52,7 +52,7 @@ from mpc_gantry.mpc import (  # noqa: E402
     MPCSettings,
     OSQPSettings,
 )
-from mpc_gantry.safety import MixedConstraints  # noqa: E402
+from mpc_gantry.control.safety import MixedConstraints  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
 XM_SEGMENTS = (-0.05, 0.0, 0.05)  # beam models [m]; the head position picks one
@@ -271,7 +271,7 @@ def bench_daqp(mpc: AxisMPC, seq_axis, ref: ClarabelQP | None) -> dict | None:
 
 def load_bank(directory: Path) -> dict:
     """Head and beam certificates of a bank written by ``mpc-gantry sets build``."""
-    from mpc_gantry.safety import clip_polygon
+    from mpc_gantry.control.safety import clip_polygon
 
     man = json.loads((directory / "manifest.json").read_text())
     axes: dict[str, list] = {"x": [], "y": []}

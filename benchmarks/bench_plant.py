@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from mpc_gantry.machines import load_machine
-from mpc_gantry.plant import GantryPlant, PlantOptions
+from mpc_gantry.machine.parameters import load_machine
+from mpc_gantry.machine.plant import GantryPlant, PlantOptions
 
 TS = 1e-3
 T_END = 0.5
@@ -71,8 +71,7 @@ def numpy_rk4(machine, plant: GantryPlant, u: np.ndarray, substeps: int):
     np.linalg.solve in every evaluation."""
     import sympy as sp
 
-    from mpc_gantry import plant_derivation as pd
-
+    from mpc_gantry.machine import derivation as pd
     eom = pd.equations_of_motion(
         pd.yuan_coordinates_model("rigid" if machine.kind == "yuan" else "guided"))
     m = eom.model

@@ -2,9 +2,17 @@
 
 from __future__ import annotations
 
+import json
+import math
 import os
+import shutil
 import tempfile
 from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["jsonable", "replace_dir_atomic", "write_atomic", "write_json_atomic"]
 
 
 def write_atomic(path: str | os.PathLike, data: bytes | str) -> Path:
@@ -67,8 +75,6 @@ def replace_dir_atomic(out: str | os.PathLike, files: dict[str, bytes]) -> Path:
     Path
         The target directory.
     """
-    import shutil
-
     out = Path(out).absolute()
     parent = out.parent
     parent.mkdir(parents=True, exist_ok=True)
@@ -99,3 +105,61 @@ def replace_dir_atomic(out: str | os.PathLike, files: dict[str, bytes]) -> Path:
         if old is not None and old.exists():
             shutil.rmtree(old, ignore_errors=True)
     return out
+
+
+def jsonable(x: Any) -> Any:
+    """Plain JSON data: numpy scalars/arrays to Python, non-finite floats to ``None``.
+
+    Non-finite numbers are not JSON; ``None`` makes the summary schema reject them where a PASS
+    needs a number, so a diverged run cannot masquerade as a certified one.
+
+    Parameters
+    ----------
+    x : Any
+        Nested dicts, lists, tuples, numpy arrays and scalars, str, None.
+
+    Returns
+    -------
+    Any
+        The same structure in plain Python types; anything else becomes its ``str``.
+    """
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return jsonable(x.tolist())
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        v = float(x)
+        return v if math.isfinite(v) else None
+    if x is None or isinstance(x, str):
+        return x
+    return str(x)
+
+
+def write_json_atomic(path: str | os.PathLike, data: Any, *, indent: int = 1,
+                      sort_keys: bool = True) -> Path:
+    """Write ``data`` as strict JSON (through :func:`jsonable`) to ``path`` atomically.
+
+    Parameters
+    ----------
+    path : path-like
+        Target file.
+    data : Any
+        Anything :func:`jsonable` accepts.
+    indent : int
+        JSON indentation.
+    sort_keys : bool
+        Sort the keys of every object (stable files, stable hashes).
+
+    Returns
+    -------
+    Path
+        The written path.
+    """
+    text = json.dumps(jsonable(data), indent=indent, sort_keys=sort_keys, allow_nan=False)
+    return write_atomic(path, text + "\n")

@@ -21,14 +21,20 @@ import math
 import numpy as np
 import pytest
 
-from mpc_gantry import baselines as B
-from mpc_gantry.certify import build_limits, build_path, build_plant, build_trajectory
+from mpc_gantry.control import baselines as B
+from mpc_gantry.control.interface import Feedback
 from mpc_gantry.errors import InputError
-from mpc_gantry.machines import load_machine
-from mpc_gantry.plant import GantryPlant, PlantOptions
-from mpc_gantry.reference import time_parameterise
-from mpc_gantry.scenario import load_scenario
-from mpc_gantry.simulation import Feedback, simulate
+from mpc_gantry.machine.parameters import load_machine
+from mpc_gantry.machine.plant import GantryPlant, PlantOptions
+from mpc_gantry.motion.reference import time_parameterise
+from mpc_gantry.workflows.certification import (
+    build_limits,
+    build_path,
+    build_plant,
+    build_trajectory,
+)
+from mpc_gantry.workflows.scenario import load_scenario
+from mpc_gantry.workflows.simulation import simulate
 
 SETTLE_SAMPLES = 500  # rest samples after the move (0.5 s), so that settling is simulated too
 

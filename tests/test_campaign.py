@@ -14,7 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mpc_gantry.campaign import (
+from mpc_gantry.errors import InputError
+from mpc_gantry.machine.parameters import load_machine
+from mpc_gantry.sets.bank import design_key, get_pair
+from mpc_gantry.workflows.campaign import (
     CampaignSettings,
     Fault,
     RunSpec,
@@ -28,10 +31,7 @@ from mpc_gantry.campaign import (
     sample_runs,
     summarise,
 )
-from mpc_gantry.errors import InputError
-from mpc_gantry.machines import load_machine
-from mpc_gantry.scenario import load_scenario
-from mpc_gantry.setbank import design_key, get_pair
+from mpc_gantry.workflows.scenario import load_scenario
 
 SCEN = str(Path(__file__).parent / "data" / "yuan2019_circle_7seg.toml")
 ALL_PATHS = ("scenario", "circle", "rounded_rect", "figure_eight", "random")
@@ -159,7 +159,7 @@ def test_interrupted_process_resumes(bank, tmp_path):
     marker = tmp_path / "died"
     out = tmp_path / "c"
     code = (
-        "import sys; from mpc_gantry.campaign import *\n"
+        "import sys; from mpc_gantry.workflows.campaign import *\n"
         f"st = CampaignSettings(runs=2, seed=4, variation=Variation(paths=('scenario',)),"
         f" faults={{1: Fault(die_step=50, die_once_marker={str(marker)!r})}})\n"
         f"run_campaign({SCEN!r}, {str(out)!r}, st, cache_dir={str(bank['cache'])!r})\n"
@@ -210,8 +210,8 @@ def test_fault_responses_are_logged(bank):
 
 @pytest.mark.parametrize("name", ["yuan2019_laser", "etel_hgantry"])
 def test_measurement_guard_ranges_hold_valid_readings(name):
-    from mpc_gantry.campaign import MeasurementGuard, measurement_ranges
-    from mpc_gantry.plant import GantryPlant, PlantOptions
+    from mpc_gantry.machine.plant import GantryPlant, PlantOptions
+    from mpc_gantry.workflows.campaign import MeasurementGuard, measurement_ranges
 
     m = load_machine(name)
     cp = m.control_params()
@@ -309,7 +309,6 @@ def test_cli(bank, tmp_path):
     import argparse
 
     from mpc_gantry import cli
-
     parser = argparse.ArgumentParser()
     register_cli(parser.add_subparsers())
     out = tmp_path / "c"

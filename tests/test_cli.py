@@ -6,7 +6,7 @@ import json
 import shutil
 from pathlib import Path
 
-from mpc_gantry.cli import main
+from mpc_gantry.cli.main import main
 
 DATA = Path(__file__).parent / "data"
 CIRCLE7 = DATA / "yuan2019_circle_7seg.toml"

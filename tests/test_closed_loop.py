@@ -12,18 +12,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mpc_gantry.certify import (
+from mpc_gantry.errors import CacheError, NotCertifiableError
+from mpc_gantry.machine.parameters import load_machine
+from mpc_gantry.sets.bank import compute_pair, get_pair, load_pair, save_pair
+from mpc_gantry.workflows.certification import (
     build_plant,
     build_trajectory,
     certify,
     make_controller,
     replace_tolerance,
 )
-from mpc_gantry.errors import CacheError, NotCertifiableError
-from mpc_gantry.machines import load_machine
-from mpc_gantry.scenario import load_scenario
-from mpc_gantry.setbank import compute_pair, get_pair, load_pair, save_pair
-from mpc_gantry.simulation import simulate
+from mpc_gantry.workflows.scenario import load_scenario
+from mpc_gantry.workflows.simulation import simulate
 
 DATA = Path(__file__).parent / "data"
 

@@ -17,9 +17,8 @@ import numpy as np
 import pytest
 
 from mpc_gantry import cli
-from mpc_gantry import experiments as ex
-from mpc_gantry.errors import InputError
-from mpc_gantry.identify import (
+from mpc_gantry.commissioning import experiments as ex
+from mpc_gantry.commissioning.identification import (
     Estimate,
     _discrete_position_frf,
     _native_estimates,
@@ -31,8 +30,9 @@ from mpc_gantry.identify import (
     save_log,
     write_machine_toml,
 )
-from mpc_gantry.machines import load_machine, machine_from_dict
-from mpc_gantry.plant import GantryPlant, PlantOptions
+from mpc_gantry.errors import InputError
+from mpc_gantry.machine.parameters import load_machine, machine_from_dict
+from mpc_gantry.machine.plant import GantryPlant, PlantOptions
 
 LUMPED = ("Me", "Mt", "Md", "J0", "bx", "by1", "by2", "c_theta", "kr", "coulomb_x", "coulomb_y1",
           "coulomb_y2")
@@ -369,7 +369,7 @@ def test_cli_identify_writes_report(etel, tmp_path):
     _t, nominal, logs, _res = etel
     paths = [str(save_log(lg, tmp_path / f"run{i}.csv")) for i, lg in enumerate(logs)]
     base = tmp_path / "nominal.toml"
-    from mpc_gantry.identify import machine_toml_text
+    from mpc_gantry.commissioning.identification import machine_toml_text
 
     base.write_text(machine_toml_text({"name": nominal.name, "kind": nominal.kind,
                                        "description": "", "params": {
@@ -398,7 +398,7 @@ def test_cli_identify_writes_report(etel, tmp_path):
 
 
 def _units(machine):
-    from mpc_gantry.machines import _SPEC
+    from mpc_gantry.machine.parameters import _SPEC
 
     return {k: v[0] for k, v in _SPEC[machine.kind].items()}
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from mpc_gantry.errors import InputError
-from mpc_gantry.machines import (
+from mpc_gantry.machine.parameters import (
     MACHINE_DIR,
     available_machines,
     load_machine,

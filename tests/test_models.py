@@ -5,10 +5,11 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.signal import cont2discrete
 
-from mpc_gantry.disturbance import residual_set
 from mpc_gantry.errors import InputError
-from mpc_gantry.machines import load_machine
-from mpc_gantry.models import (
+from mpc_gantry.machine.parameters import load_machine
+from mpc_gantry.machine.plant import GantryPlant, PlantOptions
+from mpc_gantry.models.disturbance import residual_set
+from mpc_gantry.models.lti import (
     MM_S,
     UM,
     SegmentGrid,
@@ -20,7 +21,6 @@ from mpc_gantry.models import (
     head_state,
     linearised_matrices,
 )
-from mpc_gantry.plant import GantryPlant, PlantOptions
 
 MACHINES = ["yuan2019_laser", "etel_hgantry"]
 

@@ -1,4 +1,4 @@
-"""The per-axis bounded-error MPC (mpc_gantry.mpc) on stand-in gantry axes.
+"""The per-axis bounded-error MPC (mpc_gantry.control.mpc) on stand-in gantry axes.
 
 Stand-ins with the real structure at Ts = 1 ms in scaled units (um, mm/s, A):
 
@@ -26,8 +26,7 @@ from scipy.linalg import expm, solve_discrete_are
 from scipy.optimize import linprog
 
 from invariant_sets import LinearSystem, verify_rci
-from mpc_gantry.errors import InputError
-from mpc_gantry.mpc import (
+from mpc_gantry.control.mpc import (
     AxisModel,
     AxisMPC,
     ClarabelQP,
@@ -35,7 +34,8 @@ from mpc_gantry.mpc import (
     MPCSettings,
     OSQPSettings,
 )
-from mpc_gantry.safety import MixedConstraints
+from mpc_gantry.control.safety import MixedConstraints
+from mpc_gantry.errors import InputError
 
 TS = 1e-3
 

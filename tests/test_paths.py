@@ -10,10 +10,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mpc_gantry.errors import InputError
-from mpc_gantry.paths import (
+from mpc_gantry.motion.paths import (
     Arc,
     Line,
-    Path,
+    ToolPath,
     garcia_ballbar,
     garcia_diagonal,
     garcia_point_to_point,
@@ -134,9 +134,9 @@ def test_arc_geometry_and_bounding_box():
         (lambda: Arc((0.0, 0.0), 1.0, 0.0, 0.0), "Arc.sweep"),
         (lambda: Arc((float("inf"), 0.0), 1.0, 0.0, 1.0), "Arc.center"),
         (lambda: Arc((0.0, 0.0), 1.0, float("nan"), 1.0), "Arc.theta0"),
-        (lambda: Path([]), "path.segments"),
-        (lambda: Path([Line((0, 0), (1, 0)), "G1 X2"]), "path.segments[1]"),
-        (lambda: Path([Line((0, 0), (1, 0)), Line((1, 1e-9), (2, 0))]), "path.segments[1]"),
+        (lambda: ToolPath([]), "path.segments"),
+        (lambda: ToolPath([Line((0, 0), (1, 0)), "G1 X2"]), "path.segments[1]"),
+        (lambda: ToolPath([Line((0, 0), (1, 0)), Line((1, 1e-9), (2, 0))]), "path.segments[1]"),
     ],
 )
 def test_bad_geometry_raises_input_error(make, field):
@@ -150,7 +150,7 @@ def test_bad_geometry_raises_input_error(make, field):
 
 def test_path_continuity_corners_and_curvature_breaks():
     # Square corner, then a tangent arc, then a tangent line.
-    p = Path(
+    p = ToolPath(
         [
             Line((0.0, 0.0), (1.0, 0.0)),
             Line((1.0, 0.0), (1.0, 1.0)),
@@ -162,7 +162,7 @@ def test_path_continuity_corners_and_curvature_breaks():
     assert p.curvature_breaks == (1, 2, 3)
     assert p.length == pytest.approx(3.0 + math.pi / 2)
     # Joins within 1e-12 m are accepted.
-    Path([Line((0, 0), (1, 0)), Line((1 + 5e-13, 0), (2, 0))])
+    ToolPath([Line((0, 0), (1, 0)), Line((1 + 5e-13, 0), (2, 0))])
 
 
 def test_path_point_tangent_curvature_vectorised_and_consistent():
@@ -187,7 +187,7 @@ def test_path_point_tangent_curvature_vectorised_and_consistent():
 @settings(max_examples=25, deadline=None)
 @given(st.lists(st.tuples(st.floats(-0.5, 0.5), st.floats(-0.5, 0.5)), min_size=1, max_size=10))
 def test_path_distance_is_min_over_segments(pts):
-    p = Path(
+    p = ToolPath(
         [Line((0.0, 0.0), (0.1, 0.0)), Arc((0.1, 0.1), 0.1, -math.pi / 2, math.pi),
          Line((0.1, 0.2), (-0.2, 0.2))]
     )
@@ -251,7 +251,7 @@ def test_builders():
 @settings(max_examples=25, deadline=None)
 @given(st.lists(st.tuples(st.floats(-0.5, 0.5), st.floats(-0.5, 0.5)), min_size=1, max_size=10))
 def test_closest_point_realises_the_distance(pts):
-    p = Path(
+    p = ToolPath(
         [Line((0.0, 0.0), (0.1, 0.0)), Arc((0.1, 0.1), 0.1, -math.pi / 2, math.pi),
          Line((0.1, 0.2), (-0.2, 0.2)), Arc((-0.2, 0.1), 0.1, math.pi / 2, -7.0)]
     )

@@ -10,11 +10,11 @@ import pytest
 import scipy.signal as sig
 import sympy as sp
 
-from mpc_gantry import plant_derivation as pd
-from mpc_gantry import plant_generated
 from mpc_gantry.errors import InputError
-from mpc_gantry.machines import MACHINE_DIR, load_machine, machine_from_dict
-from mpc_gantry.plant import (
+from mpc_gantry.machine import derivation as pd
+from mpc_gantry.machine import generated as plant_generated
+from mpc_gantry.machine.parameters import MACHINE_DIR, load_machine, machine_from_dict
+from mpc_gantry.machine.plant import (
     GantryPlant,
     PlantOptions,
     garcia_from_yuan,
@@ -664,7 +664,7 @@ def test_bad_options_and_inputs_raise_input_error(laser, etel):
 
 
 def test_automatic_substeps_follow_the_stiffest_mode(laser, etel):
-    from mpc_gantry.plant import AUTO_SUBSTEP_RATE
+    from mpc_gantry.machine.plant import AUTO_SUBSTEP_RATE
 
     for m in (laser, etel):
         p = GantryPlant(m, 1e-3)

@@ -11,16 +11,16 @@ from hypothesis import strategies as st
 from scipy.optimize import linprog
 
 from mpc_gantry.errors import InputError
-from mpc_gantry.paths import (
+from mpc_gantry.motion.paths import (
     Arc,
     Line,
-    Path,
+    ToolPath,
     garcia_ballbar,
     garcia_diagonal,
     garcia_point_to_point,
     yuan_circle,
 )
-from mpc_gantry.reference import (
+from mpc_gantry.motion.reference import (
     FeedLimits,
     ReferenceModel,
     garcia_ballbar_limits,
@@ -159,7 +159,7 @@ def test_polyline_with_corner_respects_limits_and_stops(ang, l1, turn, l2, vx, v
     p0 = np.zeros(2)
     p1 = p0 + l1 * np.array([math.cos(ang), math.sin(ang)])
     p2 = p1 + l2 * np.array([math.cos(ang + turn), math.sin(ang + turn)])
-    path = Path([Line(p0, p1), Line(p1, p2)])
+    path = ToolPath([Line(p0, p1), Line(p1, p2)])
     lim = FeedLimits(v_max=(vx, vy), a_max=(ax, ay))
     tr = time_parameterise(path, lim, TS, ds=1e-3)
     assert_valid(tr, lim)
@@ -178,7 +178,7 @@ def test_polyline_with_corner_respects_limits_and_stops(ang, l1, turn, l2, vx, v
 def test_arcs_respect_limits(rho, th0, sweep, cw, vx, vy, ax, ay):
     arc = Arc((0.0, 0.0), rho, th0, -sweep if cw else sweep)
     t_end = arc.tangent(arc.length)[0]
-    path = Path([arc, Line(arc.end, arc.end + 0.05 * t_end)])
+    path = ToolPath([arc, Line(arc.end, arc.end + 0.05 * t_end)])
     lim = FeedLimits(v_max=(vx, vy), a_max=(ax, ay))
     tr = time_parameterise(path, lim, TS, ds=1e-3)
     assert_valid(tr, lim)
@@ -188,7 +188,7 @@ def test_arcs_respect_limits(rho, th0, sweep, cw, vx, vy, ax, ay):
 @given(st.floats(0.02, 0.5), st.floats(-math.pi, math.pi), limit, st.floats(2.0, 30.0),
        st.floats(0.005, 0.05))
 def test_jerk_limited_lines(L, ang, v, a, tj):
-    path = Path([Line((0.0, 0.0), (L * math.cos(ang), L * math.sin(ang)))])
+    path = ToolPath([Line((0.0, 0.0), (L * math.cos(ang), L * math.sin(ang)))])
     lim = FeedLimits.with_jerk_time((v, v), (a, a), tj)
     tr = time_parameterise(path, lim, TS)
     assert_valid(tr, lim)
@@ -283,10 +283,10 @@ def test_bad_time_parameterisation_inputs():
     assert exc.value.field == "path.segments[0]"
     # Disconnected path, NaN coordinate: refused when the path is built.
     with pytest.raises(InputError) as exc:
-        Path([Line((0, 0), (1, 0)), Line((1.1, 0), (2, 0))])
+        ToolPath([Line((0, 0), (1, 0)), Line((1.1, 0), (2, 0))])
     assert exc.value.field == "path.segments[1]"
     with pytest.raises(InputError) as exc:
-        Path([Line((0, 0), (1, float("nan")))])
+        ToolPath([Line((0, 0), (1, float("nan")))])
     assert exc.value.field == "Line.p1"
 
 
@@ -412,7 +412,8 @@ def test_ci_set_vertices_are_controllable_and_theta_matches_brute_force(kind):
         (garcia_point_to_point(), garcia_limits()),
         (garcia_diagonal(), garcia_limits(None)),
         (
-            Path([Line((0, 0), (0.1, 0)), Line((0.1, 0), (0.1, 0.05)), Line((0.1, 0.05), (0, 0))]),
+            ToolPath([Line((0, 0), (0.1, 0)), Line((0.1, 0), (0.1, 0.05)),
+                      Line((0.1, 0.05), (0, 0))]),
             garcia_limits(0.0265, jerk_on_head=True),
         ),
     ],
@@ -446,7 +447,7 @@ def test_line_profile_is_the_bang_bang_optimum(L, ang, V, A):
     """Along a line at 45 degrees off an axis the per-axis limits scale by 1/|t_i|; the
     time-optimal profile is bang-coast-bang with a hand-computable duration."""
     t = np.array([math.cos(ang), math.sin(ang)])
-    path = Path([Line((0.0, 0.0), tuple(L * t))])
+    path = ToolPath([Line((0.0, 0.0), tuple(L * t))])
     lim = FeedLimits(v_max=(V, V), a_max=(A, A))
     Vs = V / np.max(np.abs(t))
     As = A / np.max(np.abs(t))
@@ -486,7 +487,7 @@ def test_tangent_continuous_line_arc_paths(pieces, V, A, v_path):
         segs.append(arc)
         p = arc.end
         heading += sweep
-    path = Path(segs)
+    path = ToolPath(segs)
     assert path.corners == ()
     lim = FeedLimits(v_max=(V, V), a_max=(A, A), v_path=v_path)
     tr = time_parameterise(path, lim, TS, ds=5e-4)
@@ -499,7 +500,7 @@ def test_constant_speed_circle_lap_time():
     # Feed cap far below what the axes allow on this circle: one lap at v_path exactly.
     rho, vp = 0.1, 0.2  # v^2/rho = 0.4 m/s^2 << 10
     arc = Arc((0.0, 0.0), rho, 0.0, 2 * math.pi)
-    path = Path([Line((rho, -0.05), (rho, 0.0)), arc, Line((rho, 0.0), (rho, 0.05))])
+    path = ToolPath([Line((rho, -0.05), (rho, 0.0)), arc, Line((rho, 0.0), (rho, 0.05))])
     lim = FeedLimits(v_max=(1.0, 1.0), a_max=(10.0, 10.0), v_path=vp)
     tr = time_parameterise(path, lim, TS)
     assert_valid(tr, lim)
@@ -517,7 +518,8 @@ def test_jerk_limited_line_arc_paths(rho, sweep, cw, V, A, tj, v_path):
     arc = Arc((0.0, 0.0), rho, 0.0, -sweep if cw else sweep)
     t0 = arc.tangent(0.0)[0]
     t1 = arc.tangent(arc.length)[0]
-    path = Path([Line(arc.start - 0.05 * t0, arc.start), arc, Line(arc.end, arc.end + 0.05 * t1)])
+    path = ToolPath([Line(arc.start - 0.05 * t0, arc.start), arc,
+                     Line(arc.end, arc.end + 0.05 * t1)])
     lim = FeedLimits.with_jerk_time((V, V), (A, A), tj, v_path=v_path)
     tr = time_parameterise(path, lim, TS)
     assert_valid(tr, lim)

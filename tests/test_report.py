@@ -23,10 +23,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mpc_gantry import report
-from mpc_gantry.certify import SUMMARY_SCHEMA_VERSION, certify, judge, replace_tolerance
 from mpc_gantry.errors import InputError
-from mpc_gantry.scenario import load_scenario
+from mpc_gantry.reports import certification as report
+from mpc_gantry.workflows.certification import (
+    SUMMARY_SCHEMA_VERSION,
+    certify,
+    judge,
+    replace_tolerance,
+)
+from mpc_gantry.workflows.scenario import load_scenario
 
 DATA = Path(__file__).parent / "data"
 SCENARIO = DATA / "report_circle_small.toml"
@@ -442,8 +447,8 @@ def test_support_points_of_a_cube_projection():
 
 
 def test_signed_deviation_on_a_circle():
-    from mpc_gantry.paths import Arc
-    from mpc_gantry.paths import Path as GPath
+    from mpc_gantry.motion.paths import Arc
+    from mpc_gantry.motion.paths import ToolPath as GPath
 
     rho = 0.05
     path = GPath([Arc((0.0, 0.0), rho, 0.0, 2 * np.pi)])

@@ -1,4 +1,4 @@
-"""Exact step-1 check, projection and recovery (mpc_gantry.safety).
+"""Exact step-1 check, projection and recovery (mpc_gantry.control.safety).
 
 Independent references: projections are compared with an accurate interior-point QP (cvxpy +
 Clarabel), polygons with cddlib's vertex enumeration, recovery inputs with a HiGHS LP written
@@ -13,8 +13,7 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from mpc_gantry.errors import InputError
-from mpc_gantry.safety import (
+from mpc_gantry.control.safety import (
     KIND_INPUT,
     KIND_MIXED,
     KIND_PLANT,
@@ -27,6 +26,7 @@ from mpc_gantry.safety import (
     project_onto_polygon,
     support_function,
 )
+from mpc_gantry.errors import InputError
 
 
 def _rows(D_u: np.ndarray, r: np.ndarray, kind: np.ndarray) -> Step1Rows:

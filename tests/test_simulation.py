@@ -2,11 +2,11 @@
 
 import numpy as np
 
-from mpc_gantry.baselines import IndependentAxisControl
-from mpc_gantry.certify import build_plant, build_trajectory
-from mpc_gantry.machines import load_machine
-from mpc_gantry.scenario import load_scenario
-from mpc_gantry.simulation import simulate
+from mpc_gantry.control.baselines import IndependentAxisControl
+from mpc_gantry.machine.parameters import load_machine
+from mpc_gantry.workflows.certification import build_plant, build_trajectory
+from mpc_gantry.workflows.scenario import load_scenario
+from mpc_gantry.workflows.simulation import simulate
 
 
 class _Reporting(IndependentAxisControl):

@@ -1,7 +1,7 @@
 """Commissioning: identify a machine's parameters from its own measured logs.
 
 Input: measured logs (CSV or ``.npz``, see :func:`load_log`) of the runs that
-:mod:`mpc_gantry.experiments` generates, and a *base* machine file (the builder's nominal file: it
+:mod:`mpc_gantry.commissioning.experiments` generates, and a *base* machine file (the builder's nominal file: it
 supplies the geometry ``L, d, w_N, L_b, L_h``, the force constants from the data sheet, limits,
 encoder and travel, and the starting point of the chirp fit). Output: a machine TOML of the same
 schema as the shipped ones in which every identified number carries, in its ``source``, its
@@ -43,7 +43,7 @@ record instead: missing channels, non-uniform or too short logs, saturated input
 plateau speeds or hold angles, a chirp whose band misses the anti-resonance.
 
 Log convention: row k holds the readings at ``t_k`` and the input applied from ``t_k`` to
-``t_{k+1}`` (what :func:`mpc_gantry.experiments.simulate` writes).
+``t_{k+1}`` (what :func:`mpc_gantry.commissioning.experiments.simulate` writes).
 """
 
 from __future__ import annotations
@@ -59,10 +59,10 @@ from typing import Any
 
 import numpy as np
 
+from mpc_gantry.commissioning.experiments import EXPERIMENT_KINDS, LOG_COLUMNS, write_csv_atomic
 from mpc_gantry.errors import InputError
-from mpc_gantry.experiments import EXPERIMENT_KINDS, LOG_COLUMNS, write_csv_atomic
 from mpc_gantry.fileio import write_atomic
-from mpc_gantry.machines import ControlParams, Machine, load_machine, machine_from_dict
+from mpc_gantry.machine.parameters import ControlParams, Machine, load_machine, machine_from_dict
 
 __all__ = ["Estimate", "IdentificationResult", "IdentifySettings", "MeasuredLog", "fit_beam",
            "fit_chirp", "fit_head", "fit_rotation_hold", "fit_rotation_motion", "identify",
@@ -252,7 +252,7 @@ def save_log(log: dict | MeasuredLog, path: str | os.PathLike) -> Path:
     Parameters
     ----------
     log : dict or MeasuredLog
-        As returned by :func:`mpc_gantry.experiments.simulate`.
+        As returned by :func:`mpc_gantry.commissioning.experiments.simulate`.
     path : path-like
 
     Returns
@@ -1193,7 +1193,7 @@ _UNITS_FROM_SPEC: dict[str, dict[str, str]] = {}
 
 
 def _spec_units(kind: str) -> dict[str, str]:
-    from mpc_gantry.machines import _SPEC
+    from mpc_gantry.machine.parameters import _SPEC
 
     return {k: v[0] for k, v in _SPEC[kind].items()}
 
@@ -1424,7 +1424,7 @@ def _cmd_identify(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError("--out", str(out), "a directory")
-    from mpc_gantry.identify_report import write_fit_report
+    from mpc_gantry.reports.identification import write_fit_report
 
     html_path, json_path, path = write_fit_report(res, out)
     for k, e in res.estimates.items():
@@ -1436,8 +1436,8 @@ def _cmd_identify(args) -> int:
 
 
 def _cmd_experiments(args) -> int:
-    from mpc_gantry import experiments as ex
-    from mpc_gantry.plant import PlantOptions
+    from mpc_gantry.commissioning import experiments as ex
+    from mpc_gantry.machine.plant import PlantOptions
 
     machine = load_machine(args.machine)
     out = Path(args.out)

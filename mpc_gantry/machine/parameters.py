@@ -31,7 +31,7 @@ from typing import Any
 
 from mpc_gantry.errors import InputError
 
-MACHINE_DIR = Path(__file__).resolve().parent.parent / "scenarios" / "machines"
+MACHINE_DIR = Path(__file__).resolve().parents[2] / "scenarios" / "machines"
 
 
 @dataclass(frozen=True)

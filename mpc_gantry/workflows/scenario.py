@@ -17,7 +17,7 @@ from typing import Any
 
 from mpc_gantry.errors import InputError
 
-SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+SCENARIO_DIR = Path(__file__).resolve().parents[2] / "scenarios"
 
 PATH_KINDS = ("yuan_circle", "garcia_point_to_point", "garcia_diagonal", "garcia_ballbar", "lines")
 ALGORITHMS = ("grow", "rpi", "max")
@@ -25,7 +25,7 @@ ALGORITHMS = ("grow", "rpi", "max")
 
 @dataclass(frozen=True)
 class PathSpec:
-    """Which path to cut. ``params`` go to the path builder of :mod:`mpc_gantry.paths`."""
+    """Which path to cut. ``params`` go to the path builder of :mod:`mpc_gantry.motion.paths`."""
 
     kind: str
     params: dict = field(default_factory=dict)
@@ -107,7 +107,7 @@ class MPCSpec:
 
 @dataclass(frozen=True)
 class PlantSpec:
-    """Plant options (see :class:`mpc_gantry.plant.PlantOptions`)."""
+    """Plant options (see :class:`mpc_gantry.machine.plant.PlantOptions`)."""
 
     saturate: bool = True
     quantise: bool = True

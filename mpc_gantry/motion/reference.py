@@ -42,7 +42,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mpc_gantry.errors import InputError
-from mpc_gantry.paths import Arc, Path
+from mpc_gantry.motion.paths import Arc, ToolPath
 
 __all__ = [
     "FeedLimits",
@@ -313,7 +313,7 @@ def _axis_rows(
     return rows
 
 
-def _topp(path: Path, lim: FeedLimits, ds: float) -> _Profile:
+def _topp(path: ToolPath, lim: FeedLimits, ds: float) -> _Profile:
     """Time-optimal profile under per-axis box limits by the phase-plane reachability pass.
 
     The path is cut into intervals of at most ``ds`` (segment boundaries are grid nodes); on each
@@ -485,7 +485,9 @@ def _scurve_phases(L: float, V: float, A: float, Jk: float) -> list[tuple[float,
     return [p for p in ph if p[0] > 0]
 
 
-def _run_limits(path: Path, segs: list[int], lim: FeedLimits) -> tuple[float, float, float, float]:
+def _run_limits(
+    path: ToolPath, segs: list[int], lim: FeedLimits
+) -> tuple[float, float, float, float]:
     """Scalar (L, V, A, J) along a run of segments without curvature jumps.
 
     Lines: the exact per-axis scaling along the fixed direction t (V = min v_bar_i / |t_i|, ...).
@@ -539,7 +541,7 @@ def _run_limits(path: Path, segs: list[int], lim: FeedLimits) -> tuple[float, fl
     return best
 
 
-def _jerk_profile(path: Path, lim: FeedLimits) -> _Profile:
+def _jerk_profile(path: ToolPath, lim: FeedLimits) -> _Profile:
     """Jerk-limited profile: a rest-to-rest S-curve on every run between curvature jumps.
 
     The acceleration vector s'' t + kappa s'^2 n jumps wherever the curvature does unless the speed
@@ -629,7 +631,7 @@ def _zoh_run(L: float, V: float, A: float, Jk: float, Ts: float) -> FloatArray:
 
 
 def _zoh_samples(
-    path: Path, lim: FeedLimits, Ts: float, pad: tuple[int, int]
+    path: ToolPath, lim: FeedLimits, Ts: float, pad: tuple[int, int]
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """(s, p, v, a) of a ZOH reference on a path of lines: one discrete-time LP per run between
     corners, one rest sample between runs. Per axis v = t * speed and a = t * acceleration."""
@@ -693,7 +695,7 @@ class Trajectory:
         Reference accelerations, the model input [m/s^2] (a[K] = 0).
     s : ndarray, shape (K+1,)
         Arc length of each sample [m].
-    path : Path
+    path : ToolPath
     limits : FeedLimits
         The limits the trajectory is checked against (the user's, not the reduced retry ones).
     kind : {"euler", "zoh"}
@@ -708,7 +710,7 @@ class Trajectory:
     v: FloatArray
     a: FloatArray
     s: FloatArray
-    path: Path
+    path: ToolPath
     limits: FeedLimits
     kind: str = "euler"
     limit_factor: float = 1.0
@@ -862,7 +864,7 @@ class Trajectory:
 
 
 def time_parameterise(
-    path: Path,
+    path: ToolPath,
     limits: FeedLimits,
     Ts: float,
     *,
@@ -875,7 +877,7 @@ def time_parameterise(
 
     Parameters
     ----------
-    path : Path
+    path : ToolPath
         The tool path [m].
     limits : FeedLimits
         Per-axis velocity/acceleration (and optional jerk, feed, workspace) limits.
@@ -902,8 +904,8 @@ def time_parameterise(
         Bad path, limits or Ts; a path outside ``limits.workspace`` (naming the segment); or limits
         that cannot be met on the sampled result within ``max_tries`` reductions.
     """
-    if not isinstance(path, Path):
-        raise InputError("path", path, "a mpc_gantry.paths.Path")
+    if not isinstance(path, ToolPath):
+        raise InputError("path", path, "a mpc_gantry.motion.paths.ToolPath")
     if not isinstance(limits, FeedLimits):
         raise InputError("limits", limits, "a FeedLimits")
     try:

@@ -1,7 +1,7 @@
 """Industrial baselines: independent-axis control and García-Herreros's model-based decoupling.
 
-Both controllers implement the :class:`mpc_gantry.simulation.Controller` protocol and run on
-either machine through its :class:`~mpc_gantry.machines.ControlParams` (Yuan's coordinates
+Both controllers implement the :class:`mpc_gantry.workflows.simulation.Controller` protocol and run on
+either machine through its :class:`~mpc_gantry.machine.parameters.ControlParams` (Yuan's coordinates
 ``q = (x_m, y_N, theta)``, inputs ``u = (i_x, i_1, i_2)`` in the machine's units: A for the laser
 cutter, N for the ETEL gantry whose force constants are 1 N/N). Neither saturates anything (the
 plant does); each reports per step the commanded drive forces [N] so that peak forces can be
@@ -31,8 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from mpc_gantry.errors import InputError
-from mpc_gantry.machines import ControlParams, Machine
-from mpc_gantry.simulation import Feedback
+from mpc_gantry.machine.parameters import ControlParams, Machine
+from mpc_gantry.control.interface import Feedback
 
 __all__ = [
     "IndependentTuning",

@@ -19,7 +19,7 @@ Yuan's coordinates and input order (``x_m``, ``y_1``, ``y_2``; ``i_x``, ``i_1``,
     and rates).
 
 Motion programs are position references; :func:`simulate` runs them on the high-fidelity
-:class:`~mpc_gantry.plant.GantryPlant` under an independent-axis PID loop with mass feedforward (the
+:class:`~mpc_gantry.machine.plant.GantryPlant` under an independent-axis PID loop with mass feedforward (the
 kind of servo a commissioning engineer has before a model exists) and logs what a real machine
 would log: time, the three encoder readings and the applied currents (forces). On a real machine the
 same reference file (:meth:`Experiment.to_csv`) is fed to the machine's own servo.
@@ -37,7 +37,7 @@ import numpy as np
 
 from mpc_gantry.errors import InputError
 from mpc_gantry.fileio import write_atomic
-from mpc_gantry.machines import Machine
+from mpc_gantry.machine.parameters import Machine
 
 EXPERIMENT_KINDS = ("chirp", "beam_motion", "head_motion", "rotation_hold", "rotation_motion")
 #: columns of a measured log, in order
@@ -483,7 +483,7 @@ def simulate(experiment: Experiment, machine: Machine, options=None, nominal: Ma
         ``{"t", "x_m", "y_1", "y_2", "u_x", "u_1", "u_2"}`` arrays [s, m, A or N] plus
         ``"experiment"``, ``"x_bar_m"``, ``"Ts"`` and ``"settings"``.
     """
-    from mpc_gantry.plant import GantryPlant
+    from mpc_gantry.machine.plant import GantryPlant
 
     servo = ServoSettings() if servo is None else servo
     nom = (nominal or machine).control_params()

@@ -1,6 +1,6 @@
 """Campaign report: ``summary.json`` and a self-contained ``report.html`` (base64 PNG plots).
 
-Computation lives in :mod:`mpc_gantry.campaign` (:func:`~mpc_gantry.campaign.summarise`); this
+Computation lives in :mod:`mpc_gantry.workflows.campaign` (:func:`~mpc_gantry.workflows.campaign.summarise`); this
 module only renders. Both files are written atomically (temp file in the same directory, fsync,
 ``os.replace``).
 """
@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from mpc_gantry.fileio import write_atomic
-from mpc_gantry.report import _e, _jsonable, _new_figure, _num, _png, _table
+from mpc_gantry.reports.certification import _e, _jsonable, _new_figure, _num, _png, _table
 
 COVERAGE = (
     "The guarantee covers a run when (a) its path lies inside the certified envelope (the "
@@ -147,7 +147,7 @@ def render_campaign_html(manifest: dict, summary: dict, records: list) -> str:
 
 
 def write_campaign_report(res) -> tuple[Path, Path]:
-    """Write ``summary.json`` and ``report.html`` of a :class:`~mpc_gantry.campaign.CampaignResult`.
+    """Write ``summary.json`` and ``report.html`` of a :class:`~mpc_gantry.workflows.campaign.CampaignResult`.
 
     Returns
     -------

@@ -53,9 +53,9 @@ class _Progress:
 
 
 def _cmd_sets_build(args) -> int:
-    from mpc_gantry.machines import load_machine
-    from mpc_gantry.scenario import load_scenario
-    from mpc_gantry.setbank import compute_pair, save_pair
+    from mpc_gantry.machine.parameters import load_machine
+    from mpc_gantry.sets.bank import compute_pair, save_pair
+    from mpc_gantry.workflows.scenario import load_scenario
 
     sc = load_scenario(args.scenario)
     machine = load_machine(sc.machine)
@@ -95,8 +95,8 @@ def _cmd_sets_verify(args) -> int:
 
 
 def _cmd_certify(args) -> int:
-    from mpc_gantry.certify import certify
-    from mpc_gantry.report import write_report
+    from mpc_gantry.reports.certification import write_report
+    from mpc_gantry.workflows.certification import certify
 
     prog = _Progress(args.quiet)
     cert = certify(args.scenario, cache_dir=args.cache, progress=prog,
@@ -124,17 +124,17 @@ def sc_name(cert) -> str:
 def _cmd_simulate(args) -> int:
     import numpy as np
 
-    from mpc_gantry.certify import build_plant, build_trajectory, make_controller
-    from mpc_gantry.machines import load_machine
-    from mpc_gantry.scenario import load_scenario
-    from mpc_gantry.simulation import simulate
+    from mpc_gantry.machine.parameters import load_machine
+    from mpc_gantry.workflows.certification import build_plant, build_trajectory, make_controller
+    from mpc_gantry.workflows.scenario import load_scenario
+    from mpc_gantry.workflows.simulation import simulate
 
     sc = load_scenario(args.scenario)
     machine = load_machine(sc.machine)
     traj = build_trajectory(sc)
     pair = None
     if args.controller in ("mpc", "mpc-nosets"):
-        from mpc_gantry.setbank import get_pair
+        from mpc_gantry.sets.bank import get_pair
 
         pair, _ = get_pair(sc, machine, args.cache)
     prog = _Progress(args.quiet)
@@ -157,7 +157,7 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_tolerance(args) -> int:
-    from mpc_gantry.certify import smallest_tolerance
+    from mpc_gantry.workflows.certification import smallest_tolerance
 
     prog = _Progress(args.quiet)
     res = smallest_tolerance(args.scenario, rel_tol=args.rel_tol, progress=lambda m: prog(m))
@@ -208,7 +208,7 @@ def build_parser() -> argparse.ArgumentParser:
     # Subcommands that live with their own modules (campaign, identification).
     import importlib
 
-    for mod in ("mpc_gantry.campaign", "mpc_gantry.identify"):
+    for mod in ("mpc_gantry.workflows.campaign", "mpc_gantry.commissioning.identification"):
         try:
             module = importlib.import_module(mod)
         except ModuleNotFoundError as exc:

@@ -5,7 +5,7 @@ One class, :class:`GantryPlant`, runs both machine kinds in Yuan's coordinates
 ``"yuan"`` machine, [N] for a ``"garcia"`` machine, whose force constants are 1):
 
 * ``kind = "yuan"``: Yuan's 3-DOF Lagrangian model Y(1)-(9) (rigid drive carriages), derived
-  symbolically in :mod:`mpc_gantry.plant_derivation`. The derived equations agree with the
+  symbolically in :mod:`mpc_gantry.machine.derivation`. The derived equations agree with the
   printed Y(7)-(9) term by term once Y(5)-(6) are read with the exact drive velocities
   ``y_i_dot = y_N_dot -/+ L cos(theta) theta_dot`` (``tests/test_plant.py``).
 * ``kind = "garcia"``: Garcia-Herreros's G(3)-(8) with Coulomb friction (guided drive carriages,
@@ -32,9 +32,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mpc_gantry import plant_generated as _gen
 from mpc_gantry.errors import InputError
-from mpc_gantry.machines import GarciaParams, Machine, YuanParams
+from mpc_gantry.machine import generated as _gen
+from mpc_gantry.machine.parameters import GarciaParams, Machine, YuanParams
 
 #: RK4's stability interval on the negative real axis is about [-2.785, 0] and on the imaginary
 #: axis about [-2.83i, 2.83i]; keep h * |lambda| below this for every mode.

@@ -156,7 +156,7 @@ def linearised_matrices(cp, x_bar_m: float) -> tuple[np.ndarray, ...]:
     Parameters
     ----------
     cp : ControlParams
-        Lumped parameters in Yuan's coordinates (see :mod:`mpc_gantry.machines`).
+        Lumped parameters in Yuan's coordinates (see :mod:`mpc_gantry.machine.parameters`).
     x_bar_m : float
         Head position on the beam [m].
 

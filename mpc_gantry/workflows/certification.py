@@ -20,8 +20,8 @@ import numpy as np
 
 from mpc_gantry import __version__
 from mpc_gantry.errors import InputError, NotCertifiableError
-from mpc_gantry.machines import load_machine
-from mpc_gantry.scenario import Scenario, load_scenario
+from mpc_gantry.machine.parameters import load_machine
+from mpc_gantry.workflows.scenario import Scenario, load_scenario
 
 SUMMARY_SCHEMA_VERSION = 1
 CONTROLLERS = ("mpc", "mpc-nosets", "independent", "decoupling")
@@ -29,8 +29,7 @@ CONTROLLERS = ("mpc", "mpc-nosets", "independent", "decoupling")
 
 def build_path(scenario: Scenario):
     """The scenario's tool path."""
-    from mpc_gantry import paths
-
+    from mpc_gantry.motion import paths
     builders = {
         "yuan_circle": paths.yuan_circle,
         "garcia_point_to_point": paths.garcia_point_to_point,
@@ -42,7 +41,7 @@ def build_path(scenario: Scenario):
         pts = spec.params.get("points")
         if not isinstance(pts, list) or len(pts) < 2:
             raise InputError("path.points", pts, "a list of at least two [x, y] points in m")
-        return paths.Path([paths.Line(a, b) for a, b in zip(pts[:-1], pts[1:], strict=True)])
+        return paths.ToolPath([paths.Line(a, b) for a, b in zip(pts[:-1], pts[1:], strict=True)])
     params = dict(spec.params)
     if "center" in params:
         params["center"] = tuple(params["center"])
@@ -55,8 +54,8 @@ def build_path(scenario: Scenario):
 
 
 def build_limits(scenario: Scenario):
-    """Feed limits of the scenario as :class:`mpc_gantry.reference.FeedLimits`."""
-    from mpc_gantry.reference import FeedLimits
+    """Feed limits of the scenario as :class:`mpc_gantry.motion.reference.FeedLimits`."""
+    from mpc_gantry.motion.reference import FeedLimits
 
     f = scenario.feed
     kw = {"v_path": f.v_path, "a_path": f.a_path}
@@ -71,7 +70,7 @@ def build_trajectory(scenario: Scenario):
     The path must lie inside the machine's travel ranges, read as the tool point's workspace
     (the machines' files give the work area, e.g. G's 450 mm).
     """
-    from mpc_gantry.reference import time_parameterise
+    from mpc_gantry.motion.reference import time_parameterise
 
     path = build_path(scenario)
     machine = load_machine(scenario.machine)
@@ -84,7 +83,7 @@ def build_trajectory(scenario: Scenario):
 
 def build_plant(scenario: Scenario, machine):
     """The high-fidelity plant with the scenario's options."""
-    from mpc_gantry.plant import GantryPlant, PlantOptions
+    from mpc_gantry.machine.plant import GantryPlant, PlantOptions
 
     p = scenario.plant
     kw = {
@@ -102,14 +101,13 @@ def build_plant(scenario: Scenario, machine):
 def make_controller(name: str, scenario: Scenario, machine, pair=None):
     """A controller by name: ``mpc``, ``mpc-nosets``, ``independent`` or ``decoupling``."""
     if name in ("mpc", "mpc-nosets"):
-        from mpc_gantry.controller import BoundedErrorMPC
+        from mpc_gantry.control.controller import BoundedErrorMPC
 
         if pair is None:
             raise InputError("controller", name, "needs the set pair (internal)")
         return BoundedErrorMPC(pair, machine, scenario.mpc, constrained=(name == "mpc"))
     if name in ("independent", "decoupling"):
-        from mpc_gantry import baselines
-
+        from mpc_gantry.control import baselines
         return baselines.make(name, scenario, machine)
     raise InputError("controller", name, f"one of {', '.join(CONTROLLERS)}")
 
@@ -297,7 +295,7 @@ def certify(
     scenario : Scenario or str
         A scenario or its name/path.
     cache_dir : path-like, optional
-        Where set banks are cached (see :func:`mpc_gantry.setbank.default_cache_dir`).
+        Where set banks are cached (see :func:`mpc_gantry.sets.bank.default_cache_dir`).
     progress : callable, optional
         ``progress(stage: str, k: int, K: int)``.
     compare : bool
@@ -312,8 +310,8 @@ def certify(
     NotCertifiableError
         No verified set pair exists for the tolerances.
     """
-    from mpc_gantry.setbank import get_pair
-    from mpc_gantry.simulation import simulate
+    from mpc_gantry.sets.bank import get_pair
+    from mpc_gantry.workflows.simulation import simulate
 
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     machine = load_machine(sc.machine)
@@ -390,7 +388,7 @@ def smallest_tolerance(
         ``eps_c_m`` (certifiable, with the certified Euclidean and Lemma-1 bounds there),
         ``bracket`` [m] and the number of trials.
     """
-    from mpc_gantry.setbank import compute_pair
+    from mpc_gantry.sets.bank import compute_pair
 
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     machine = load_machine(sc.machine)

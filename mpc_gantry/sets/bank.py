@@ -4,7 +4,7 @@ independent verification, certified bounds, and the certificate bank on disk.
 How the two axes are made consistent (DESIGN section 5)
 -------------------------------------------------------
 The head axis is disturbed mostly by the beam's rotation (``F_dx ~ -d theta_ddot``), the beam
-by the head's reaction (which is *known* here, see :mod:`mpc_gantry.models`). The coupling is made
+by the head's reaction (which is *known* here, see :mod:`mpc_gantry.models.lti`). The coupling is made
 an explicit contract: the beam set and the beam MPC enforce ``|d theta_ddot| <= w_contract`` as a
 mixed state-input constraint (at both ends of the sample, with a margin for what the unknown beam
 disturbance adds), and the head set is computed for
@@ -28,10 +28,10 @@ from scipy.optimize import linprog
 
 from invariant_sets.system import LinearSystem
 from mpc_gantry import __version__
-from mpc_gantry.budget import Allocation, CertifiedBounds, allocate, certified_bounds
-from mpc_gantry.disturbance import ResidualSet, residual_set
 from mpc_gantry.errors import CacheError, NotCertifiableError
-from mpc_gantry.models import MM_S, UM, AxisModel, SegmentGrid, SwitchedBank
+from mpc_gantry.models.budget import Allocation, CertifiedBounds, allocate, certified_bounds
+from mpc_gantry.models.disturbance import ResidualSet, residual_set
+from mpc_gantry.models.lti import MM_S, UM, AxisModel, SegmentGrid, SwitchedBank
 
 SCHEMA_VERSION = 1
 

@@ -1,6 +1,6 @@
 """The identification fit report: ``fit_report.html`` and ``fit.json``.
 
-Same conventions as the certification report (:mod:`mpc_gantry.report`): self-contained HTML
+Same conventions as the certification report (:mod:`mpc_gantry.reports.certification`): self-contained HTML
 (inline CSS, base64 PNG plots), JSON without non-finite numbers, both files written into a
 temporary directory beside ``out_dir`` and moved into place together. Plots: measured vs fitted
 Bode magnitude and phase of every chirp (Yuan Figs. 2-3) with the fitted anti-resonance marked,
@@ -18,13 +18,17 @@ import numpy as np
 
 from mpc_gantry.errors import InputError
 from mpc_gantry.fileio import replace_dir_atomic
-from mpc_gantry.report import Plot, _e, _jsonable, _new_figure, _png, _table
+from mpc_gantry.reports.certification import Plot, _e, _jsonable, _new_figure, _png, _table
 
 FIT_FILES = ("fit_report.html", "fit.json", "machine.toml")
 
 
 def _plot_bode(res, dd) -> Plot:
-    from mpc_gantry.identify import _discrete_position_frf, _head_gains, anti_resonance
+    from mpc_gantry.commissioning.identification import (
+        _discrete_position_frf,
+        _head_gains,
+        anti_resonance,
+    )
 
     f = dd.freqs_hz
     w = 2j * np.pi * f
@@ -178,8 +182,8 @@ def write_fit_report(res, out_dir: str | os.PathLike) -> tuple[Path, Path, Path]
     """
     import tomllib
 
-    from mpc_gantry.identify import machine_toml_text
-    from mpc_gantry.machines import machine_from_dict
+    from mpc_gantry.commissioning.identification import machine_toml_text
+    from mpc_gantry.machine.parameters import machine_from_dict
 
     out = Path(out_dir).absolute()
     if out.exists() and not out.is_dir():

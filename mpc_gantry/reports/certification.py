@@ -1,6 +1,6 @@
 """The certification report: a self-contained HTML certificate and its JSON summary.
 
-:func:`write_report` turns a :class:`mpc_gantry.certify.Certification` into ``report.html`` (what
+:func:`write_report` turns a :class:`mpc_gantry.workflows.certification.Certification` into ``report.html`` (what
 a machine builder hands to a customer: machine, cut, tolerances, the certified bound and the
 evidence behind it, the achieved errors, the plots) and ``summary.json`` (the dict of
 ``cert.summary()``, the machine-readable part that CI pipelines script against; its schema is
@@ -43,7 +43,7 @@ import numpy as np
 
 from mpc_gantry.errors import InputError
 from mpc_gantry.fileio import replace_dir_atomic
-from mpc_gantry.models import MM_S, UM
+from mpc_gantry.models.lti import MM_S, UM
 
 __all__ = ["PLOTS", "Plot", "load_schema", "make_plots", "render_html", "validate_summary",
            "write_report"]
@@ -170,7 +170,7 @@ def _reduced_trajectories(cert) -> tuple[np.ndarray, np.ndarray]:
     """Closed-loop states in the sets' reduced coordinates (true plant state, scaled units).
 
     Head ``(x^d - x_m, x_dot_m, v^d_x)``, beam ``(y^d + d - y_N, theta, y_dot_N, theta_dot,
-    v^d_y)``, both as in :mod:`mpc_gantry.models`.
+    v^d_y)``, both as in :mod:`mpc_gantry.models.lti`.
     """
     res, traj = cert.result, cert.traj
     d = cert.machine.control_params().d
@@ -252,7 +252,7 @@ def _worst(x: Any, default: float = 0.0) -> float:
 
 
 def _arcs(path) -> list:
-    from mpc_gantry.paths import Arc
+    from mpc_gantry.motion.paths import Arc
 
     return [s for s in path.segments if isinstance(s, Arc)]
 
@@ -683,7 +683,7 @@ def _okcell(ok: bool) -> str:
 
 
 def _path_rows(path) -> list[list[str]]:
-    from mpc_gantry.paths import Arc
+    from mpc_gantry.motion.paths import Arc
 
     rows = []
     for i, s in enumerate(path.segments):
@@ -1084,7 +1084,7 @@ def write_report(cert, out_dir: str | os.PathLike) -> tuple[Path, Path]:
     Parameters
     ----------
     cert : Certification
-        The outcome of :func:`mpc_gantry.certify.certify`.
+        The outcome of :func:`mpc_gantry.workflows.certification.certify`.
     out_dir : path-like
         Output directory; created (with its parents) if missing. If it exists it may hold only a
         previous report's files, since it is replaced as a whole.

@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from mpc_gantry.models import MM_S, UM, beam_residual, beam_state, head_residual, head_state
-from mpc_gantry.mpc import AxisModel as MPCModel
-from mpc_gantry.mpc import AxisMPC, MPCSettings
-from mpc_gantry.safety import MixedConstraints
-from mpc_gantry.setbank import SetPair
+from mpc_gantry.control.mpc import AxisModel as MPCModel
+from mpc_gantry.control.mpc import AxisMPC, MPCSettings
+from mpc_gantry.control.safety import MixedConstraints
+from mpc_gantry.models.lti import MM_S, UM, beam_residual, beam_state, head_residual, head_state
+from mpc_gantry.sets.bank import SetPair
 
 
 def _mpc_models(axis_set, H: np.ndarray) -> list[MPCModel]:

@@ -24,11 +24,11 @@ already written.
 Faults and their responses (each logged in the run's ``events`` or the campaign log):
 
 * a solver that fails or runs out of iterations: the MPC's safe fallback input (existing logic of
-  :class:`~mpc_gantry.mpc.AxisMPC`), counted as ``solver_failures``;
+  :class:`~mpc_gantry.control.mpc.AxisMPC`), counted as ``solver_failures``;
 * a NaN or out-of-range measurement: rejected by :class:`MeasurementGuard`, the last valid reading
   is held, counted as ``measurement_faults`` (the guarantee does not cover such a run);
 * a state outside its set: the recovery law of the controller, counted and attributed;
-* a corrupted or stale set file: refused by :func:`~mpc_gantry.setbank.load_pair`; the parent
+* a corrupted or stale set file: refused by :func:`~mpc_gantry.sets.bank.load_pair`; the parent
   rebuilds and verifies the bank (logged), a worker that cannot load it records an ``error`` run;
 * a worker that dies: the finished runs are kept, the unfinished ones are re-submitted, and a run
   that kills its worker again is recorded as an ``error`` run ("worker died").
@@ -284,7 +284,7 @@ class CampaignSettings:
 
 
 def _plain(x: Any) -> Any:
-    from mpc_gantry.report import _jsonable
+    from mpc_gantry.reports.certification import _jsonable
 
     return _jsonable(x)
 
@@ -304,7 +304,7 @@ def envelope(scenario, pair, margin_m: float = 2e-3) -> dict:
     margin_m : float
         Clearance kept from the head range when paths are generated [m].
     """
-    from mpc_gantry.machines import load_machine
+    from mpc_gantry.machine.parameters import load_machine
 
     (_, _), (y_lo, y_hi) = load_machine(scenario.machine).travel()
     f = scenario.feed
@@ -334,8 +334,8 @@ def build_run_path(kind: str, params: dict, scenario):
     scenario : Scenario
         Source of the ``"scenario"`` path.
     """
-    from mpc_gantry import paths as P
-    from mpc_gantry.certify import build_path
+    from mpc_gantry.motion import paths as P
+    from mpc_gantry.workflows.certification import build_path
 
     if kind == "scenario":
         return build_path(scenario)
@@ -358,11 +358,11 @@ def build_run_path(kind: str, params: dict, scenario):
             P.Line((x0, y1 - r), (x0, y0 + r)),
             P.Arc((x0 + r, y0 + r), r, math.pi, math.pi / 2),
         ]
-        return P.Path(segs)
+        return P.ToolPath(segs)
     if kind == "figure_eight":
         # two tangent circles, counter-clockwise then clockwise, joined at the centre
         r = params["radius"]
-        return P.Path([
+        return P.ToolPath([
             P.Arc(c + (r, 0.0), r, math.pi, 2 * math.pi),
             P.Arc(c - (r, 0.0), r, 0.0, -2 * math.pi),
         ])
@@ -387,7 +387,7 @@ def build_run_path(kind: str, params: dict, scenario):
             segs.append(P.Arc(ctr, rad, th0, sweep))
             # the arc's computed end may differ from b by rounding: continue from its end
             pts[i + 1] = segs[-1].end
-        return P.Path(segs)
+        return P.ToolPath(segs)
     raise InputError("path_kind", kind, f"one of {', '.join(PATH_KINDS)}")
 
 
@@ -599,7 +599,7 @@ _PAIR_CACHE: dict = {}
 
 
 def _load_pair_cached(bank_dir: str, scenario, machine):
-    from mpc_gantry.setbank import load_pair
+    from mpc_gantry.sets.bank import load_pair
 
     key = (bank_dir, scenario.hash())
     if key not in _PAIR_CACHE:
@@ -661,11 +661,16 @@ def run_one(spec: RunSpec, scenario, bank_dir: str, env: dict) -> dict:
 
 
 def _run_one(spec: RunSpec, scenario, bank_dir: str, env: dict) -> dict:
-    from mpc_gantry.certify import build_limits, contour_bound_for_path, judge, make_controller
-    from mpc_gantry.machines import load_machine
-    from mpc_gantry.plant import GantryPlant, PlantOptions
-    from mpc_gantry.reference import FeedLimits, time_parameterise
-    from mpc_gantry.simulation import simulate
+    from mpc_gantry.machine.parameters import load_machine
+    from mpc_gantry.machine.plant import GantryPlant, PlantOptions
+    from mpc_gantry.motion.reference import FeedLimits, time_parameterise
+    from mpc_gantry.workflows.certification import (
+        build_limits,
+        contour_bound_for_path,
+        judge,
+        make_controller,
+    )
+    from mpc_gantry.workflows.simulation import simulate
 
     machine = load_machine(scenario.machine)
     pair = _load_pair_cached(bank_dir, scenario, machine)
@@ -1017,7 +1022,7 @@ def run_campaign(
         written as it finishes), ``summary.json`` and ``report.html``.
     settings : CampaignSettings, optional
     cache_dir : path-like, optional
-        Set-bank cache (see :func:`mpc_gantry.setbank.get_pair`).
+        Set-bank cache (see :func:`mpc_gantry.sets.bank.get_pair`).
     progress : callable, optional
         ``progress(done, total)`` after each finished run.
     report : bool
@@ -1034,10 +1039,10 @@ def run_campaign(
     NotCertifiableError
         The scenario has no verified set pair.
     """
-    from mpc_gantry.certify import build_path, contour_bound_for_path
-    from mpc_gantry.machines import load_machine
-    from mpc_gantry.scenario import load_scenario
-    from mpc_gantry.setbank import default_cache_dir, design_key, get_pair
+    from mpc_gantry.machine.parameters import load_machine
+    from mpc_gantry.sets.bank import default_cache_dir, design_key, get_pair
+    from mpc_gantry.workflows.certification import build_path, contour_bound_for_path
+    from mpc_gantry.workflows.scenario import load_scenario
 
     sc = load_scenario(scenario) if isinstance(scenario, str | os.PathLike) else scenario
     st = settings or CampaignSettings()
@@ -1096,7 +1101,7 @@ def run_campaign(
                          records=[records[i] for i in sorted(records)], log=log,
                          reused=len(done))
     if report:
-        from mpc_gantry.campaign_report import write_campaign_report
+        from mpc_gantry.reports.campaign import write_campaign_report
 
         write_campaign_report(res)
     return res

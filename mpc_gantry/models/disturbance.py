@@ -24,7 +24,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from mpc_gantry.errors import InputError
-from mpc_gantry.models import AxisModel
+from mpc_gantry.models.lti import AxisModel
 
 #: Relative inflation of the numerically integrated support function (midpoint rule on a
 #: 400-cell grid of a smooth integrand has relative error far below this).

@@ -1,7 +1,7 @@
 """Geometric tool paths made of lines and circular arcs, and the exact contour error.
 
 Coordinates are the machine frame of Yuan et al. (2019): ``x`` is the head axis (``x_m``) and ``y``
-is the beam axis (``y_N``); every length is in metres. A :class:`Path` is a sequence of
+is the beam axis (``y_N``); every length is in metres. A :class:`ToolPath` is a sequence of
 :class:`Line` and :class:`Arc` segments joined end to end, parameterised by arc length ``s`` [m].
 
 The contour error of a point is its Euclidean distance to the path (the nearest point of the whole
@@ -32,7 +32,7 @@ __all__ = [
     "Line",
     "Arc",
     "Segment",
-    "Path",
+    "ToolPath",
     "yuan_circle",
     "garcia_point_to_point",
     "garcia_diagonal",
@@ -283,7 +283,7 @@ def _left_normal(t: FloatArray) -> FloatArray:
     return np.column_stack([-t[:, 1], t[:, 0]])
 
 
-class Path:
+class ToolPath:
     """A continuous sequence of lines and arcs, parameterised by arc length.
 
     Parameters
@@ -349,7 +349,7 @@ class Path:
         self.curvature_breaks: tuple[int, ...] = tuple(kbreaks)
 
     def __repr__(self) -> str:
-        return f"Path({len(self.segments)} segments, length={self.length:.6g} m)"
+        return f"ToolPath({len(self.segments)} segments, length={self.length:.6g} m)"
 
     @property
     def length(self) -> float:
@@ -509,7 +509,7 @@ def yuan_circle(
     lead_in: float = 0.05,
     lead_out: float = 0.05,
     laps: int = 1,
-) -> Path:
+) -> ToolPath:
     """Y section V: a circle with a straight tangent lead-in and lead-out.
 
     The lead-in runs along +y (the beam axis, which has to reach full speed) on the line
@@ -541,7 +541,7 @@ def yuan_circle(
     if not isinstance(laps, int | np.integer) or laps < 1:
         raise InputError("laps", laps, "an integer >= 1")
     entry = c + np.array([rho, 0.0])
-    return Path(
+    return ToolPath(
         [
             Line(entry - np.array([0.0, lead_in]), entry),
             Arc(c, rho, 0.0, 2.0 * math.pi * laps),
@@ -552,7 +552,7 @@ def yuan_circle(
 
 def garcia_point_to_point(
     start: float = -0.2, stop: float = 0.2, head_position: float = 0.2
-) -> Path:
+) -> ToolPath:
     """G section 4.1, first test: the beam axis moves ``start`` -> ``stop`` with the head fixed.
 
     García's X axis (X1, X2) is Yuan's beam axis y; the payload axis Y is Yuan's head axis x, held
@@ -565,12 +565,12 @@ def garcia_point_to_point(
     head_position : float
         Head-axis position [m].
     """
-    return Path([Line((head_position, start), (head_position, stop))])
+    return ToolPath([Line((head_position, start), (head_position, stop))])
 
 
-def garcia_diagonal(start: float = -0.2, stop: float = 0.2) -> Path:
+def garcia_diagonal(start: float = -0.2, stop: float = 0.2) -> ToolPath:
     """G section 4.1, second test: both axes move ``start`` -> ``stop`` simultaneously [m]."""
-    return Path([Line((start, start), (stop, stop))])
+    return ToolPath([Line((start, start), (stop, stop))])
 
 
 def garcia_ballbar(
@@ -578,7 +578,7 @@ def garcia_ballbar(
     center: tuple[float, float] = (0.0, 0.0),
     laps: int = 3,
     theta0: float = 0.0,
-) -> Path:
+) -> ToolPath:
     """G section 4.2: ``laps`` clockwise laps of one circle (the ballbar test), as ``laps`` arcs.
 
     The radius is the ballbar's 100 mm (stated twice in G); G also quotes 1.3 m/s at a 16 m/s^2
@@ -602,4 +602,6 @@ def garcia_ballbar(
     if not isinstance(laps, int | np.integer) or laps < 1:
         raise InputError("laps", laps, "an integer >= 1")
     th0 = _finite_scalar(theta0, "theta0", "a finite angle in rad")
-    return Path([Arc(center, rho, th0 - 2.0 * math.pi * k, -2.0 * math.pi) for k in range(laps)])
+    return ToolPath(
+        [Arc(center, rho, th0 - 2.0 * math.pi * k, -2.0 * math.pi) for k in range(laps)]
+    )

@@ -32,7 +32,7 @@ Differences from Y(22)/(24), decided here (see ``docs/mpc.md``):
   step-1 rows are;
 * the C rows (reference domain) are not in the QP: they do not depend on u (checked at
   construction) and the reference generator guarantees them;
-* the solver's input is never trusted: :class:`mpc_gantry.safety.SafetyFilter` checks the step-1
+* the solver's input is never trusted: :class:`mpc_gantry.control.safety.SafetyFilter` checks the step-1
   rows exactly and projects if needed; a failed solve falls back to the projection of the previous
   plan's next input.
 
@@ -62,14 +62,14 @@ import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 from osqp.interface import SolverStatus
 
-from mpc_gantry.errors import InputError
-from mpc_gantry.safety import (
+from mpc_gantry.control.safety import (
     KIND_INPUT,
     MixedConstraints,
     SafetyFilter,
     Step1Rows,
     build_step1_rows,
 )
+from mpc_gantry.errors import InputError
 
 __all__ = [
     "AxisMPC",
