@@ -5,9 +5,25 @@ by the controller before it chooses ``u``), an unknown disturbance ``w ∈ W``, 
 constraints ``Y``, state constraints ``S`` and a reference domain ``C`` that is not made robust.
 Sets are ``C ∩ P`` with ``P = {z : A z <= b}``. The tolerance policy is in
 :mod:`invariant_sets.tolerances`.
+
+The package stands alone (numpy, scipy, highspy, pycddlib): it knows nothing of its callers. What
+a caller wants in its files and messages (its name and version as the producer of a certificate,
+the command that rebuilds its bank) it passes in.
+
+Modules: :mod:`~invariant_sets.polytope` (the :class:`Polytope` API), :mod:`~invariant_sets.hrep`
+(the array-level algorithms behind it: redundancy removal, Fourier–Motzkin, checked vertex
+enumeration), :mod:`~invariant_sets.system` (the problem class), :mod:`~invariant_sets.pre` (the
+predecessor operator), :mod:`~invariant_sets.rci` (the three algorithms),
+:mod:`~invariant_sets.gains` (LQR and feedforward gains for the inner set),
+:mod:`~invariant_sets.mrpi` (outer approximation of the minimal RPI set),
+:mod:`~invariant_sets.verify` (the independent verifier, which shares no code with the
+algorithms), :mod:`~invariant_sets.certificate` (files and banks).
 """
 
+from ._version import __version__
 from .certificate import (
+    Bank,
+    Certificate,
     CertificateError,
     check_certificate,
     load_certificate,
@@ -15,14 +31,18 @@ from .certificate import (
     save_certificate,
     write_bank,
 )
+from .gains import feedforward_gain, lqr_gain
 from .mrpi import MRPIResult, mrpi_outer
 from .polytope import DeadlineExceeded, Polytope
 from .pre import pre_box
-from .rci import RCIResult, feedforward_gain, grow_rci, lqr_gain, max_rci, rpi_inner
+from .rci import RCIResult, grow_rci, max_rci, rpi_inner
 from .system import LinearSystem
 from .verify import VerificationResult, verify_rci
 
 __all__ = [
+    "__version__",
+    "Bank",
+    "Certificate",
     "CertificateError",
     "DeadlineExceeded",
     "MRPIResult",

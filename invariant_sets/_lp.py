@@ -10,7 +10,9 @@ this module.
 from __future__ import annotations
 
 import threading
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any, TypeAlias
 
 import numpy as np
 from scipy.optimize import linprog
@@ -20,10 +22,18 @@ from .tolerances import HIGHS_OPTIONS
 try:  # pragma: no cover - import guard
     import highspy
 
-    _HighsClass = getattr(highspy, "_Highs", None) or highspy.Highs
-    _INF = highspy.kHighsInf
+    _HighsClass: Any = getattr(highspy, "_Highs", None) or highspy.Highs
+    _INF: float = highspy.kHighsInf
+    _HAVE_HIGHSPY = True
 except ImportError:  # pragma: no cover
-    highspy = None
+    _HAVE_HIGHSPY = False
+
+__all__ = ["Bound", "Bounds", "LPResult", "solve_lp"]
+
+#: One variable's ``(lower, upper)``; ``None`` is unbounded on that side.
+Bound: TypeAlias = tuple[float | None, float | None]
+#: One bound for every variable, or one per variable.
+Bounds: TypeAlias = Bound | Sequence[Bound] | None
 
 _local = threading.local()
 
@@ -37,7 +47,7 @@ class LPResult:
     value: float
 
 
-def _solver():
+def _solver() -> Any:
     h = getattr(_local, "h", None)
     if h is None:
         h = _HighsClass()
@@ -48,17 +58,22 @@ def _solver():
     return h
 
 
-def _bounds_arrays(bounds, n: int) -> tuple[np.ndarray, np.ndarray]:
+def _bounds_arrays(bounds: Bounds, n: int) -> tuple[np.ndarray, np.ndarray]:
     if bounds is None:
         bounds = (None, None)
+    per_var: Sequence[Any]
     if isinstance(bounds, tuple) and len(bounds) == 2 and not isinstance(bounds[0], tuple):
-        bounds = [bounds] * n
-    lo = np.array([-_INF if b[0] is None else float(b[0]) for b in bounds])
-    hi = np.array([_INF if b[1] is None else float(b[1]) for b in bounds])
+        per_var = [bounds] * n
+    else:
+        per_var = bounds
+    lo = np.array([-_INF if b[0] is None else float(b[0]) for b in per_var])
+    hi = np.array([_INF if b[1] is None else float(b[1]) for b in per_var])
     return lo, hi
 
 
-def _solve_highspy(c, A_ub, b_ub, bounds, sign) -> LPResult | None:
+def _solve_highspy(
+    c: np.ndarray, A_ub: np.ndarray | None, b_ub: np.ndarray | None, bounds: Bounds, sign: float
+) -> LPResult | None:
     n = c.size
     h = _solver()
     lp = highspy.HighsLp()
@@ -97,7 +112,7 @@ def solve_lp(
     c: np.ndarray,
     A_ub: np.ndarray | None,
     b_ub: np.ndarray | None,
-    bounds: list[tuple[float | None, float | None]] | tuple | None = None,
+    bounds: Bounds = None,
     maximize: bool = False,
 ) -> LPResult:
     """Solve ``min c @ x`` (or max) subject to ``A_ub x <= b_ub`` with free variables by default."""
@@ -105,7 +120,7 @@ def solve_lp(
     sign = -1.0 if maximize else 1.0
     if A_ub is not None and A_ub.shape[0] == 0:
         A_ub, b_ub = None, None
-    if highspy is not None:
+    if _HAVE_HIGHSPY:
         res = _solve_highspy(c, A_ub, b_ub, bounds, sign)
         if res is not None:
             return res

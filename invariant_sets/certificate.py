@@ -6,9 +6,13 @@ W_A, W_b, E_a, a_max, U_A, U_b``, ``Y_z, Y_u, Y_a, Y_b`` (empty with the right s
 ``S_A, S_b`` (state constraints), and ``metadata``: a JSON string (0-d unicode array) with the
 schema
 version, coordinate names and units, the caller's fields, the algorithm, the verification result,
-the toolbox version and ``arrays_sha256``: the SHA-256 of the arrays in a canonical encoding (see
+the producer (a name and version the caller passes, e.g. its own package), the version of this
+package, and ``arrays_sha256``: the SHA-256 of the arrays in a canonical encoding (see
 :func:`arrays_hash`). Files are written atomically; a bank is written into a temporary directory
 next to the target and renamed into place, so a half-written bank never looks valid.
+
+Every refusal (:class:`CertificateError`) ends with a rebuild hint; the caller may pass the command
+that rebuilds its bank (``rebuild_hint``) so that the message tells its users what to run.
 """
 
 from __future__ import annotations
@@ -26,9 +30,32 @@ from typing import Any
 
 import numpy as np
 
+from ._version import __version__
 from .polytope import Polytope
 from .system import LinearSystem
 from .verify import VerificationResult, verify_rci
+
+__all__ = [
+    "ARRAY_NAMES",
+    "BANK_SCHEMA",
+    "BANK_SCHEMA_VERSION",
+    "MANIFEST",
+    "SCHEMA",
+    "SCHEMA_VERSION",
+    "Bank",
+    "Certificate",
+    "CertificateError",
+    "arrays_hash",
+    "certificate_arrays",
+    "check_certificate",
+    "load_certificate",
+    "read_bank",
+    "save_certificate",
+    "write_bank",
+]
+
+#: A path argument.
+PathArg = str | os.PathLike[str]
 
 SCHEMA = "invariant_sets.certificate"
 SCHEMA_VERSION = 1
@@ -42,20 +69,21 @@ ARRAY_NAMES = (
     "Y_z", "Y_u", "Y_a", "Y_b", "S_A", "S_b",
 )
 
-_REBUILD = "rebuild the set bank (mpc-gantry sets build ...) instead of using this file"
 
 
 class CertificateError(ValueError):
     """A certificate or bank that must not be used (wrong schema, hash, truncated, mismatch)."""
 
 
-def _toolbox_version() -> str:
-    try:
-        from importlib.metadata import version
+def _rebuild(hint: str | None) -> str:
+    """The end of every refusal message: what to do instead of using the file."""
+    how = f" ({hint})" if hint else ""
+    return f"rebuild the set bank{how} instead of using this file"
 
-        return version("mpc-gantry")
-    except Exception:  # noqa: BLE001 - the version is informative only
-        return "unknown"
+
+def _producer(producer: str | None) -> str:
+    """Who wrote the file: the caller's name and version, else this package."""
+    return producer or f"invariant_sets {__version__}"
 
 
 def arrays_hash(arrays: dict[str, np.ndarray]) -> str:
@@ -124,7 +152,7 @@ def certificate_arrays(
     }
 
 
-def _atomic_write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+def _atomic_write_npz(path: Path, arrays: dict[str, Any]) -> None:
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
@@ -141,7 +169,7 @@ def _atomic_write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
 
 
 def save_certificate(
-    path: str | os.PathLike,
+    path: PathArg,
     P: Polytope,
     system: LinearSystem,
     S: Polytope,
@@ -149,10 +177,11 @@ def save_certificate(
     *,
     coordinates: list[str] | None = None,
     units: list[str] | None = None,
-    metadata: dict | None = None,
+    metadata: dict[str, Any] | None = None,
     algorithm: str | None = None,
-    verification: VerificationResult | dict | None = None,
-) -> dict:
+    verification: VerificationResult | dict[str, Any] | None = None,
+    producer: str | None = None,
+) -> dict[str, Any]:
     """Write one certificate file atomically and return its metadata.
 
     Parameters
@@ -172,6 +201,9 @@ def save_certificate(
         How the set was built.
     verification : VerificationResult or dict, optional
         Result of :func:`verify_rci` for this model; when omitted the verifier is run here.
+    producer : str, optional
+        Name and version of the program that computed the set (e.g. ``"mytool 1.2"``), stored as
+        ``producer``; default ``"invariant_sets <version>"``.
     """
     path = Path(path)
     if not isinstance(P, Polytope) or not isinstance(S, Polytope):
@@ -197,11 +229,12 @@ def save_certificate(
         "caller": _jsonable(metadata or {}),
         "algorithm": algorithm or "unspecified",
         "verification": _jsonable(ver),
-        "toolbox_version": _toolbox_version(),
+        "producer": _producer(producer),
+        "invariant_sets_version": __version__,
         "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "arrays_sha256": arrays_hash(arrays),
     }
-    out = dict(arrays)
+    out: dict[str, Any] = dict(arrays)
     out["metadata"] = np.array(json.dumps(meta, sort_keys=True))
     _atomic_write_npz(path, out)
     return meta
@@ -213,7 +246,7 @@ class Certificate:
 
     path: Path
     arrays: dict[str, np.ndarray]
-    metadata: dict
+    metadata: dict[str, Any]
 
     @property
     def P(self) -> Polytope:
@@ -241,48 +274,53 @@ class Certificate:
         )
 
 
-def load_certificate(path: str | os.PathLike) -> Certificate:
-    """Load a certificate, refusing it (``CertificateError``) unless schema and hash match."""
+def load_certificate(path: PathArg, rebuild_hint: str | None = None) -> Certificate:
+    """Load a certificate, refusing it (``CertificateError``) unless schema and hash match.
+
+    ``rebuild_hint`` (e.g. the caller's rebuild command) is shown in every refusal.
+    """
     path = Path(path)
+    rebuild = _rebuild(rebuild_hint)
     if not path.is_file():
-        raise CertificateError(f"{path}: certificate file not found; {_REBUILD}")
+        raise CertificateError(f"{path}: certificate file not found; {rebuild}")
     try:
         with np.load(path, allow_pickle=False) as data:
             contents = {k: np.array(data[k]) for k in data.files}
     except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
         raise CertificateError(
-            f"{path}: truncated or corrupted certificate ({type(exc).__name__}: {exc}); {_REBUILD}"
+            f"{path}: truncated or corrupted certificate ({type(exc).__name__}: {exc}); {rebuild}"
         ) from exc
     missing = [k for k in (*ARRAY_NAMES, "metadata") if k not in contents]
     if missing:
-        raise CertificateError(f"{path}: certificate lacks arrays {missing}; {_REBUILD}")
+        raise CertificateError(f"{path}: certificate lacks arrays {missing}; {rebuild}")
     try:
         meta = json.loads(str(contents["metadata"]))
     except json.JSONDecodeError as exc:
-        raise CertificateError(f"{path}: metadata is not valid JSON ({exc}); {_REBUILD}") from exc
+        raise CertificateError(f"{path}: metadata is not valid JSON ({exc}); {rebuild}") from exc
     if not isinstance(meta, dict) or meta.get("schema") != SCHEMA:
         raise CertificateError(
             f"{path}: wrong schema {meta.get('schema') if isinstance(meta, dict) else meta!r}, "
-            f"expected {SCHEMA!r}; {_REBUILD}"
+            f"expected {SCHEMA!r}; {rebuild}"
         )
     if meta.get("schema_version") != SCHEMA_VERSION:
         raise CertificateError(
             f"{path}: schema version {meta.get('schema_version')!r} is not the supported "
-            f"{SCHEMA_VERSION}; {_REBUILD}"
+            f"{SCHEMA_VERSION}; {rebuild}"
         )
     arrays = {k: contents[k] for k in ARRAY_NAMES}
     digest = arrays_hash(arrays)
     if digest != meta.get("arrays_sha256"):
         raise CertificateError(
             f"{path}: hash mismatch (arrays hash {digest[:12]}…, recorded "
-            f"{str(meta.get('arrays_sha256'))[:12]}…): the arrays were modified; {_REBUILD}"
+            f"{str(meta.get('arrays_sha256'))[:12]}…): the arrays were modified; {rebuild}"
         )
     return Certificate(path=path, arrays=arrays, metadata=meta)
 
 
-def check_certificate(path: str | os.PathLike) -> VerificationResult:
-    """Re-run the independent verifier on a certificate file alone."""
-    cert = load_certificate(path)
+def check_certificate(path: PathArg, rebuild_hint: str | None = None) -> VerificationResult:
+    """Re-run the independent verifier on a certificate file alone (refusals as
+    :func:`load_certificate`)."""
+    cert = load_certificate(path, rebuild_hint)
     a = cert.arrays
     return verify_rci(
         a["A"], a["b"], {k: a[k] for k in ARRAY_NAMES}, C_A=a["C_A"], C_b=a["C_b"],
@@ -296,16 +334,17 @@ class Bank:
     """A loaded bank: its manifest and the certificates in manifest order."""
 
     path: Path
-    manifest: dict
+    manifest: dict[str, Any]
     certificates: tuple[Certificate, ...]
 
 
 def write_bank(
-    directory: str | os.PathLike,
-    entries: list[dict],
-    bank_metadata: dict | None = None,
+    directory: PathArg,
+    entries: list[dict[str, Any]],
+    bank_metadata: dict[str, Any] | None = None,
     overwrite: bool = True,
-) -> dict:
+    producer: str | None = None,
+) -> dict[str, Any]:
     """Write a whole bank atomically: every file into a temp dir next to ``directory``, then rename.
 
     Parameters
@@ -318,6 +357,11 @@ def write_bank(
         algorithm, verification``).
     bank_metadata : dict, optional
         Caller fields for the manifest (scenario, machine, adjacency pairs checked ...).
+    overwrite : bool
+        Replace an existing bank (else ``ValueError``).
+    producer : str, optional
+        Name and version of the caller, stored in the manifest and in every file (see
+        :func:`save_certificate`).
 
     Returns
     -------
@@ -344,7 +388,7 @@ def write_bank(
         for e in entries:
             kw = {k: v for k, v in e.items() if k != "name"}
             fname = f"{e['name']}.npz"
-            meta = save_certificate(tmp / fname, **kw)
+            meta = save_certificate(tmp / fname, producer=producer, **kw)
             sets.append({
                 "file": fname,
                 "sha256": _file_hash(tmp / fname),
@@ -356,7 +400,8 @@ def write_bank(
         manifest = {
             "schema": BANK_SCHEMA,
             "schema_version": BANK_SCHEMA_VERSION,
-            "toolbox_version": _toolbox_version(),
+            "producer": _producer(producer),
+            "invariant_sets_version": __version__,
             "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             "bank_metadata": _jsonable(bank_metadata or {}),
             "all_verified": all(bool(s["verification"].get("passed")) for s in sets),
@@ -383,48 +428,52 @@ def write_bank(
     return manifest
 
 
-def read_bank(directory: str | os.PathLike) -> Bank:
-    """Load and check a bank; ``CertificateError`` on any mismatch with its manifest."""
+def read_bank(directory: PathArg, rebuild_hint: str | None = None) -> Bank:
+    """Load and check a bank; ``CertificateError`` on any mismatch with its manifest.
+
+    ``rebuild_hint`` (e.g. the caller's rebuild command) is shown in every refusal.
+    """
     d = Path(directory)
+    rebuild = _rebuild(rebuild_hint)
     mpath = d / MANIFEST
     if not mpath.is_file():
-        raise CertificateError(f"{d}: no {MANIFEST} (incomplete or not a bank); {_REBUILD}")
+        raise CertificateError(f"{d}: no {MANIFEST} (incomplete or not a bank); {rebuild}")
     try:
         manifest = json.loads(mpath.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise CertificateError(f"{mpath}: corrupted manifest ({exc}); {_REBUILD}") from exc
+        raise CertificateError(f"{mpath}: corrupted manifest ({exc}); {rebuild}") from exc
     if not isinstance(manifest, dict) or manifest.get("schema") != BANK_SCHEMA:
-        raise CertificateError(f"{mpath}: wrong bank schema; expected {BANK_SCHEMA!r}; {_REBUILD}")
+        raise CertificateError(f"{mpath}: wrong bank schema; expected {BANK_SCHEMA!r}; {rebuild}")
     if manifest.get("schema_version") != BANK_SCHEMA_VERSION:
         raise CertificateError(
             f"{mpath}: bank schema version {manifest.get('schema_version')!r} is not the "
-            f"supported {BANK_SCHEMA_VERSION}; {_REBUILD}"
+            f"supported {BANK_SCHEMA_VERSION}; {rebuild}"
         )
     sets = manifest.get("sets")
     if not isinstance(sets, list) or not sets:
-        raise CertificateError(f"{mpath}: manifest lists no sets; {_REBUILD}")
+        raise CertificateError(f"{mpath}: manifest lists no sets; {rebuild}")
     listed = {s.get("file") for s in sets}
     present = {p.name for p in d.glob("*.npz")}
     if present - listed:
         raise CertificateError(
             f"{d}: manifest/file mismatch: files not in the manifest {sorted(present - listed)}; "
-            f"{_REBUILD}"
+            f"{rebuild}"
         )
     certs = []
     for s in sets:
         f = d / str(s.get("file"))
         if not f.is_file():
             raise CertificateError(
-                f"{d}: manifest/file mismatch: listed file {s.get('file')!r} is missing; {_REBUILD}"
+                f"{d}: manifest/file mismatch: listed file {s.get('file')!r} is missing; {rebuild}"
             )
         if _file_hash(f) != s.get("sha256"):
             raise CertificateError(
-                f"{f}: manifest/file mismatch: file hash differs from the manifest; {_REBUILD}"
+                f"{f}: manifest/file mismatch: file hash differs from the manifest; {rebuild}"
             )
-        cert = load_certificate(f)
+        cert = load_certificate(f, rebuild_hint)
         if cert.metadata["arrays_sha256"] != s.get("arrays_sha256"):
             raise CertificateError(
-                f"{f}: manifest/file mismatch: arrays hash differs from the manifest; {_REBUILD}"
+                f"{f}: manifest/file mismatch: arrays hash differs from the manifest; {rebuild}"
             )
         certs.append(cert)
     return Bank(path=d, manifest=manifest, certificates=tuple(certs))

@@ -16,6 +16,8 @@ import numpy as np
 
 from .polytope import Polytope
 
+__all__ = ["MRPIResult", "mrpi_outer"]
+
 
 @dataclass(frozen=True)
 class MRPIResult:
@@ -84,4 +86,4 @@ def _hull_points(V: np.ndarray) -> np.ndarray:
 
     if V.shape[1] == 1:
         return np.array([[V.min()], [V.max()]])
-    return V[ConvexHull(V).vertices]
+    return np.asarray(V[ConvexHull(V).vertices])

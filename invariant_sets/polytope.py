@@ -4,39 +4,52 @@ All rows are stored normalised to unit Euclidean norm, so ``b - A x`` is a vecto
 the caller's coordinates (see :mod:`invariant_sets.tolerances` for the tolerance policy). The set
 may be unbounded (a polyhedron); operations that need boundedness say so.
 
-LPs are solved by HiGHS through :func:`scipy.optimize.linprog`; vertices come from cddlib
-(``import cdd``, pycddlib-standalone 3.x) and are checked after enumeration.
+LPs are solved by HiGHS (:mod:`invariant_sets._lp`); vertices come from cddlib (``import cdd``,
+pycddlib-standalone 3.x) and are checked after enumeration. The array-level algorithms behind
+:meth:`Polytope.minimal`, :meth:`Polytope.project` and :meth:`Polytope.vertices` are in
+:mod:`invariant_sets.hrep`.
 """
 
 from __future__ import annotations
 
 import itertools
-import time
 from collections.abc import Sequence
+from typing import Any
 
 import cdd
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ._lp import solve_lp
+from .hrep import (
+    DeadlineExceeded,
+    cdd_vertices,
+    check_deadline,
+    fm_eliminate,
+    hull_contains,
+    irredundant_rows,
+)
 from .tolerances import EMPTY_TOL, FEAS_TOL, REDUNDANCY_TOL, ZERO_ROW_TOL
+
+# DeadlineExceeded is defined in .hrep and re-exported here, where callers of project() look.
+__all__ = [
+    "FM_CANDIDATE_CAP",
+    "VERTEX_FALLBACK_MAX_DIM",
+    "DeadlineExceeded",
+    "Polytope",
+    "box_vertices",
+]
 
 #: Default cap on the number of candidate rows one Fourier–Motzkin step may create before the
 #: projection switches to the exact vertex-based method.
 FM_CANDIDATE_CAP = 20000
 #: Largest lifted dimension for which "auto" projection falls back to vertex enumeration.
 VERTEX_FALLBACK_MAX_DIM = 6
+#: Cap used once the vertex fallback has failed: FM carries on without a practical limit.
+_NO_CAP = 10**9
 
 
-class DeadlineExceeded(RuntimeError):
-    """Raised inside long operations when the caller's wall-clock deadline has passed."""
-
-
-def _check_deadline(deadline: float | None) -> None:
-    if deadline is not None and time.perf_counter() > deadline:
-        raise DeadlineExceeded("wall-clock deadline passed")
-
-
-def _as_matrix(A: np.ndarray | Sequence, name: str) -> np.ndarray:
+def _as_matrix(A: ArrayLike, name: str) -> np.ndarray:
     A = np.asarray(A, dtype=float)
     if A.ndim == 1:
         A = A.reshape(1, -1)
@@ -99,7 +112,7 @@ class Polytope:
 
     __slots__ = ("_A", "_b", "_n", "_minimal")
 
-    def __init__(self, A: np.ndarray | Sequence, b: np.ndarray | Sequence, n: int | None = None):
+    def __init__(self, A: ArrayLike, b: ArrayLike, n: int | None = None) -> None:
         A_arr = np.asarray(A, dtype=float)
         if A_arr.size == 0:
             if n is None:
@@ -129,12 +142,13 @@ class Polytope:
             A_n, b_n = np.zeros((1, dim)), np.array([-1.0])
         A_n.setflags(write=False)
         b_n.setflags(write=False)
-        self._A, self._b, self._n = A_n, b_n, dim
+        self._A, self._b = A_n, b_n
+        self._n: int = int(dim)
         self._minimal = False
 
     # ------------------------------------------------------------------ constructors
     @classmethod
-    def from_box(cls, lower: Sequence[float], upper: Sequence[float]) -> Polytope:
+    def from_box(cls, lower: ArrayLike, upper: ArrayLike) -> Polytope:
         """The box ``lower <= x <= upper`` (entries may be infinite to leave a side open)."""
         lo = np.asarray(lower, dtype=float).ravel()
         hi = np.asarray(upper, dtype=float).ravel()
@@ -149,7 +163,7 @@ class Polytope:
         return cls(np.vstack([eye, -eye]), np.concatenate([hi, -lo]), n=n)
 
     @classmethod
-    def from_symmetric_box(cls, half_widths: Sequence[float]) -> Polytope:
+    def from_symmetric_box(cls, half_widths: ArrayLike) -> Polytope:
         """The box ``|x_i| <= half_widths_i``."""
         h = np.asarray(half_widths, dtype=float).ravel()
         if np.any(h < 0):
@@ -181,7 +195,7 @@ class Polytope:
         except (QhullError, ValueError):
             pass
         mat = cdd.matrix_from_array(
-            np.hstack([np.ones((V.shape[0], 1)), V]), rep_type=cdd.RepType.GENERATOR
+            np.hstack([np.ones((V.shape[0], 1)), V]).tolist(), rep_type=cdd.RepType.GENERATOR
         )
         poly = cdd.polyhedron_from_matrix(mat)
         H = cdd.copy_inequalities(poly)
@@ -216,12 +230,12 @@ class Polytope:
     @property
     def n_facets(self) -> int:
         """Number of stored rows (facets once :meth:`minimal` has been applied)."""
-        return self._A.shape[0]
+        return int(self._A.shape[0])
 
     def __repr__(self) -> str:
         return f"Polytope(n={self._n}, rows={self.n_facets})"
 
-    def contains(self, x: np.ndarray | Sequence[float], tol: float = FEAS_TOL) -> bool | np.ndarray:
+    def contains(self, x: ArrayLike, tol: float = FEAS_TOL) -> bool | np.ndarray:
         """Whether ``x`` (shape (n,) or (N, n)) satisfies every row up to ``tol``."""
         X = np.asarray(x, dtype=float)
         single = X.ndim == 1
@@ -244,11 +258,10 @@ class Polytope:
         A_ub = np.hstack([self._A, np.ones((k, 1))])
         c = np.zeros(n + 1)
         c[-1] = 1.0
-        bounds = [(None, None)] * n + [(None, None)]
-        res = solve_lp(c, A_ub, self._b.copy(), bounds=bounds, maximize=True)
+        res = solve_lp(c, A_ub, self._b.copy(), bounds=(None, None), maximize=True)
         if res.status == "unbounded":
             return None, np.inf
-        if res.status != "optimal":
+        if res.status != "optimal" or res.x is None:
             return None, -np.inf
         x, r = res.x[:n], float(res.x[n])
         return x, r
@@ -277,7 +290,7 @@ class Polytope:
         box = self.as_box()
         if box is not None:
             lo, hi = box
-            return np.where(D > 0, D * hi, D * lo).sum(axis=1)
+            return np.asarray(np.where(D > 0, D * hi, D * lo).sum(axis=1))
         out = np.empty(D.shape[0])
         for i, d in enumerate(D):
             res = solve_lp(d, self._A, self._b, maximize=True)
@@ -365,7 +378,7 @@ class Polytope:
             raise ValueError("other: got an unbounded or empty set; allowed: a bounded polytope")
         return Polytope(self._A, self._b - h, n=self._n)
 
-    def pontryagin_diff_box(self, half_widths: Sequence[float]) -> Polytope:
+    def pontryagin_diff_box(self, half_widths: ArrayLike) -> Polytope:
         """``P ⊖ {|q_i| <= half_widths_i}`` in closed form."""
         h = np.asarray(half_widths, dtype=float).ravel()
         if h.shape[0] != self._n or np.any(h < 0):
@@ -376,7 +389,7 @@ class Polytope:
         """``P ⊖ (margin-ball)``: every right-hand side reduced by ``margin`` (rows are unit)."""
         return Polytope(self._A, self._b - margin, n=self._n)
 
-    def slice(self, dims: Sequence[int], values: Sequence[float]) -> Polytope:
+    def slice(self, dims: Sequence[int], values: ArrayLike) -> Polytope:
         """Section at ``x[dims] = values``, in the remaining coordinates (order kept)."""
         dims = [int(d) for d in dims]
         vals = np.asarray(values, dtype=float).ravel()
@@ -428,7 +441,7 @@ class Polytope:
             return self
         CA = context.A if context is not None else np.zeros((0, self._n))
         Cb = context.b if context is not None else np.zeros(0)
-        keep = _irredundant_rows(A, b, CA, Cb)
+        keep = irredundant_rows(A, b, CA, Cb)
         if keep is None:
             out = Polytope(np.zeros((1, self._n)), np.array([-1.0]), n=self._n)
         else:
@@ -481,9 +494,9 @@ class Polytope:
         # k eliminations a row built from more than k + 1 original rows is redundant
         anc = np.eye(A.shape[0], dtype=bool)
         for step in range(len(elim)):
-            _check_deadline(deadline)
+            check_deadline(deadline)
             col = A.shape[1] - 1
-            cand = _fm_candidates(A, b, anc, col, step + 1, cap=fm_cap)
+            cand = fm_eliminate(A, b, anc, col, step + 1, cap=fm_cap)
             if cand is None:
                 if method == "fm":
                     raise ValueError(
@@ -499,8 +512,10 @@ class Polytope:
                 except ValueError:
                     # floating-point vertex enumeration failed its checks: FM is exact, only
                     # slower, so carry on without the cap (the deadline still applies)
-                    _check_deadline(deadline)
-                    cand = _fm_candidates(A, b, anc, col, step + 1, cap=10**9)
+                    check_deadline(deadline)
+                    cand = fm_eliminate(A, b, anc, col, step + 1, cap=_NO_CAP)
+                    if cand is None:
+                        raise ValueError(f"projection: more than {_NO_CAP} FM rows") from None
             A, b, anc = cand
             norms = np.linalg.norm(A, axis=1)
             zero = norms <= ZERO_ROW_TOL
@@ -515,7 +530,7 @@ class Polytope:
                 ctx_A = np.hstack([context.A, np.zeros((context.n_facets, A.shape[1] - nk))])
                 ctx_b = context.b
             if A.shape[0]:
-                kept = _irredundant_rows(A, b, ctx_A, ctx_b, deadline=deadline)
+                kept = irredundant_rows(A, b, ctx_A, ctx_b, deadline=deadline)
                 if kept is None:
                     return Polytope(np.zeros((1, nk)), np.array([-1.0]), n=nk)
                 A, b, anc = A[kept], b[kept], anc[kept]
@@ -548,17 +563,19 @@ class Polytope:
         half = np.maximum((hi - lo) / 2, 1e-12)
         scaled = Polytope(self._A * half, self._b - self._A @ centre, n=n)
         for order in (None, *cdd.RowOrderType):
-            V = _cdd_try(scaled.A, scaled.b, order, tol)
+            V = cdd_vertices(scaled.A, scaled.b, order, tol)
             if V is None:
                 continue
-            if n == 1 or _hull_contains(V, scaled, tol):
-                return centre + V * half
+            if n == 1 or hull_contains(V, scaled.A, scaled.b, scaled.support, tol):
+                return np.asarray(centre + V * half)
         raise ValueError(
             "vertices: cddlib gave no verified vertex set for any row order; "
             "allowed: rescale the coordinates or remove redundant rows first"
         )
 
-    def plot(self, dims: tuple[int, int] = (0, 1), ax=None, **kwargs):  # pragma: no cover
+    def plot(
+        self, dims: tuple[int, int] = (0, 1), ax: Any = None, **kwargs: Any
+    ) -> Any:  # pragma: no cover
         """Draw the projection onto ``dims`` (lazy matplotlib import)."""
         import matplotlib.pyplot as plt
 
@@ -574,235 +591,6 @@ class Polytope:
 
 
 # ---------------------------------------------------------------------- helpers
-def _interior_point(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray | None, float]:
-    k, n = A.shape
-    A_ub = np.hstack([A, np.ones((k, 1))])
-    c = np.zeros(n + 1)
-    c[-1] = 1.0
-    # radius capped so that unbounded sets still give a well-defined interior point
-    bounds = [(None, None)] * n + [(None, 1e6)]
-    res = solve_lp(c, A_ub, b, bounds=bounds, maximize=True)
-    if res.status != "optimal":
-        return None, -np.inf
-    return res.x[:n], float(res.x[n])
-
-
-def _irredundant_rows(
-    A: np.ndarray, b: np.ndarray, CA: np.ndarray, Cb: np.ndarray, deadline: float | None = None
-) -> np.ndarray | None:
-    """Indices of rows of (A, b) not redundant on {A x <= b} ∩ {CA x <= Cb}; None when empty.
-
-    Clarkson's method: rows hit first by rays from an interior point are irredundant (set I);
-    every other row i is tested by one small LP over I ∪ {context} only. If row i can be
-    violated there, the ray from the interior point to the LP optimum shows the first row it
-    crosses, which is irredundant and joins I, and the test repeats. LPs stay of the size of the
-    result rather than of the candidate list.
-    """
-    k, n = A.shape
-    if k == 0:
-        return np.zeros(0, dtype=int)
-    fullA = np.vstack([A, CA])
-    fullb = np.concatenate([b, Cb])
-    x0, r = _interior_point(fullA, fullb)
-    if x0 is None:
-        return None
-    if r <= EMPTY_TOL:
-        if not _feasible(fullA, fullb):
-            return None
-        return _irredundant_rows_plain(A, b, CA, Cb)
-    slack0 = b - A @ x0
-    status = np.zeros(k, dtype=int)  # 0 unknown, 1 keep, -1 redundant
-
-    def first_hit(direction: np.ndarray) -> int | None:
-        # first row of A crossed along x0 + t d (context rows count as blockers)
-        ad = A @ direction
-        cd = CA @ direction if CA.shape[0] else np.zeros(0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = np.where(ad > 1e-12, slack0 / ad, np.inf)
-            tc = np.where(cd > 1e-12, (Cb - CA @ x0) / cd, np.inf) if cd.size else cd
-        j = int(np.argmin(t))
-        tj = t[j]
-        if not np.isfinite(tj) or (tc.size and tc.min() < tj):
-            return None
-        others = np.delete(t, j)
-        if others.size and others.min() - tj <= 1e-9 * max(1.0, abs(tj)):
-            return None
-        return j
-
-    rng = np.random.default_rng(12345)
-    n_dir = min(max(8 * n, 2 * k), 4000)
-    D = rng.standard_normal((n_dir, n))
-    AD = A @ D.T
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(AD > 1e-12, slack0[:, None] / AD, np.inf)
-    if CA.shape[0]:
-        CD = CA @ D.T
-        with np.errstate(divide="ignore", invalid="ignore"):
-            tc = np.where(CD > 1e-12, (Cb - CA @ x0)[:, None] / CD, np.inf).min(axis=0)
-    else:
-        tc = np.full(n_dir, np.inf)
-    hit = np.argmin(t, axis=0)
-    tmin = t[hit, np.arange(n_dir)]
-    if k >= 2:
-        second = np.partition(t, 1, axis=0)[1]
-    else:
-        second = np.full(n_dir, np.inf)
-    with np.errstate(invalid="ignore"):
-        gap = second - tmin
-    ok = np.isfinite(tmin) & (tmin < tc) & (gap > 1e-9 * np.maximum(1.0, tmin))
-    status[np.unique(hit[ok])] = 1
-    for count, i in enumerate(np.flatnonzero(status == 0)):
-        if count % 64 == 0:
-            _check_deadline(deadline)
-        if status[i] != 0:
-            continue  # became known as irredundant through a ray of an earlier test
-        for _ in range(k + 1):
-            I = np.flatnonzero(status == 1)
-            LA = np.vstack([A[I], CA, A[i]])
-            Lb = np.concatenate([b[I], Cb, [b[i] + 1.0]])
-            res = solve_lp(A[i], LA, Lb, maximize=True)
-            if res.status == "optimal" and res.value <= b[i] + REDUNDANCY_TOL:
-                status[i] = -1
-                break
-            if res.status != "optimal":
-                # numerically awkward: fall back to the plain test against every other row
-                mask = status != -1
-                mask[i] = False
-                res2 = solve_lp(
-                    A[i], np.vstack([A[mask], CA, A[i]]),
-                    np.concatenate([b[mask], Cb, [b[i] + 1.0]]), maximize=True,
-                )
-                status[i] = -1 if (
-                    res2.status == "optimal" and res2.value <= b[i] + REDUNDANCY_TOL
-                ) else 1
-                break
-            j = first_hit(res.x - x0)
-            if j is None or j == i or status[j] == 1:
-                # the LP point is outside row i only, or the ray is inconclusive: decide row i
-                # by the plain LP against all rows not yet known to be redundant
-                mask = status != -1
-                mask[i] = False
-                res2 = solve_lp(
-                    A[i], np.vstack([A[mask], CA, A[i]]),
-                    np.concatenate([b[mask], Cb, [b[i] + 1.0]]), maximize=True,
-                ) if j != i else res
-                if j == i:
-                    status[i] = 1
-                else:
-                    status[i] = -1 if (
-                        res2.status == "optimal" and res2.value <= b[i] + REDUNDANCY_TOL
-                    ) else 1
-                break
-            status[j] = 1
-    return np.flatnonzero(status == 1)
-
-
-def _irredundant_rows_plain(
-    A: np.ndarray, b: np.ndarray, CA: np.ndarray, Cb: np.ndarray
-) -> np.ndarray:
-    """One LP per row against all other remaining rows (for sets without interior)."""
-    k = A.shape[0]
-    active = np.ones(k, dtype=bool)
-    for i in range(k):
-        active[i] = False
-        res = solve_lp(
-            A[i], np.vstack([A[active], CA, A[i]]),
-            np.concatenate([b[active], Cb, [b[i] + 1.0]]), maximize=True,
-        )
-        if not (res.status == "optimal" and res.value <= b[i] + REDUNDANCY_TOL):
-            active[i] = True
-    return np.flatnonzero(active)
-
-
-def _feasible(A: np.ndarray, b: np.ndarray) -> bool:
-    res = solve_lp(np.zeros(A.shape[1]), A, b + FEAS_TOL)
-    return res.status == "optimal"
-
-
-def _fm_candidates(
-    A: np.ndarray, b: np.ndarray, anc: np.ndarray, col: int, n_elim: int, cap: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """Eliminate column ``col`` by Fourier–Motzkin; None if over ``cap`` candidate rows.
-
-    Combinations whose ancestor set has more than ``n_elim + 1`` original rows are dropped
-    (Chernikov's rule: they are redundant).
-    """
-    c = A[:, col]
-    pos = np.flatnonzero(c > 1e-13)
-    neg = np.flatnonzero(c < -1e-13)
-    zer = np.flatnonzero(np.abs(c) <= 1e-13)
-    rest = [j for j in range(A.shape[1]) if j != col]
-    new_A = [A[zer][:, rest]]
-    new_b = [b[zer]]
-    new_anc = [anc[zer]]
-    if len(pos) and len(neg):
-        P_anc = anc[pos]
-        N_anc = anc[neg]
-        # ancestor count of each pair without forming the full boolean tensor
-        counts = (
-            P_anc.sum(axis=1)[:, None] + N_anc.sum(axis=1)[None, :]
-            - P_anc.astype(np.int32) @ N_anc.T.astype(np.int32)
-        )
-        ip, jn = np.nonzero(counts <= n_elim + 1)
-        if ip.size + zer.size > cap:
-            return None
-        # row_p / c_p + row_n / |c_n| eliminates the column
-        Ap = A[pos][:, rest] / c[pos, None]
-        bp = b[pos] / c[pos]
-        An = A[neg][:, rest] / -c[neg, None]
-        bn = b[neg] / -c[neg]
-        new_A.append(Ap[ip] + An[jn])
-        new_b.append(bp[ip] + bn[jn])
-        new_anc.append(P_anc[ip] | N_anc[jn])
-    return np.vstack(new_A), np.concatenate(new_b), np.vstack(new_anc)
-
-
-def _cdd_try(A: np.ndarray, b: np.ndarray, order, tol: float) -> np.ndarray | None:
-    n = A.shape[1]
-    mat = cdd.matrix_from_array(np.hstack([b[:, None], -A]), rep_type=cdd.RepType.INEQUALITY)
-    try:
-        if order is None:
-            poly = cdd.polyhedron_from_matrix(mat)
-        else:
-            poly = cdd.polyhedron_from_matrix(mat, row_order=order)
-        gen = cdd.copy_generators(poly)
-    except RuntimeError:
-        return None
-    arr = np.array(gen.array, dtype=float).reshape(-1, n + 1)
-    if arr.shape[0] == 0 or len(gen.lin_set) or np.any(arr[:, 0] < 0.5):
-        return None
-    V = arr[:, 1:]
-    slack = b[None, :] - V @ A.T
-    if np.any(slack < -tol) or np.any(np.sum(slack <= tol, axis=1) < n):
-        return None
-    return V
-
-
-def _hull_contains(V: np.ndarray, P: Polytope, tol: float) -> bool:
-    """Whether conv(V) ⊇ P, via the facets of conv(V) from qhull."""
-    from scipy.spatial import ConvexHull, QhullError
-
-    n = P.n
-    if V.shape[0] < n + 1:
-        return False
-    try:
-        hull = ConvexHull(V)
-    except (QhullError, ValueError):
-        return False
-    eq = np.unique(np.round(hull.equations, 9), axis=0)
-    normals = eq[:, :n]
-    nrm = np.linalg.norm(normals, axis=1)
-    normals, offsets = normals / nrm[:, None], -eq[:, n] / nrm
-    # facets that coincide with a row of P hold on P trivially
-    d = np.linalg.norm(normals[:, None, :] - P.A[None, :, :], axis=2)
-    same = (d <= 1e-7) & (np.abs(offsets[:, None] - P.b[None, :]) <= 1e-7)
-    rest = ~np.any(same, axis=1)
-    if not np.any(rest):
-        return True
-    h = P.support(normals[rest])
-    return bool(np.all(h <= offsets[rest] + tol))
-
-
 def _project_vertex(P: Polytope, nk: int) -> Polytope:
     """Exact projection onto the first ``nk`` coordinates via vertices and a convex hull."""
     V = P.vertices()

@@ -21,6 +21,8 @@ import numpy as np
 from .polytope import Polytope
 from .system import LinearSystem, as_system_list
 
+__all__ = ["pre_box"]
+
 
 def _lifted(sys: LinearSystem, P: Polytope, margin: float) -> Polytope:
     """The set of (z, a, u) with an admissible u that reaches P ⊖ margin for every w."""

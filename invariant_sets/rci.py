@@ -4,7 +4,7 @@ A set ``R = C ∩ P`` with ``P = {z : A z <= b}`` is RCI for a list of models wh
 every ``z ∈ C ∩ P`` and every ``a`` in the known-input box there is ``u ∈ U`` with
 ``(z, u, a) ∈ Y`` and ``F z + G u + E_a a + E_w w ∈ P`` for all ``w ∈ W``, and ``C ∩ P ⊆ S``.
 ``C`` (the reference domain) is not made robust: the reference generator keeps the reference part
-of the state in ``C`` by construction, so only ``P`` has to be reached (DESIGN section 4).
+of the state in ``C`` by construction, so only ``P`` has to be reached (docs/theory.md §3).
 
 Three algorithms, each returning an :class:`RCIResult`:
 
@@ -21,15 +21,26 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any, TypeAlias
 
 import numpy as np
-import scipy.linalg
 
 from ._lp import solve_lp
-from .polytope import DeadlineExceeded, Polytope, _irredundant_rows
+from .gains import lqr_gain
+from .hrep import DeadlineExceeded, irredundant_rows
+from .polytope import Polytope
 from .pre import pre_box
 from .system import LinearSystem, as_system_list
 from .tolerances import CERT_MARGIN, EMPTY_TOL, REDUNDANCY_TOL
+
+__all__ = [
+    "STATUSES",
+    "Gains",
+    "RCIResult",
+    "grow_rci",
+    "max_rci",
+    "rpi_inner",
+]
 
 STATUSES = ("converged", "stopped", "empty", "unbounded", "cap_reached", "error")
 
@@ -73,7 +84,7 @@ class RCIResult:
     facets: tuple[int, ...]
     wall_time_s: float
     algorithm: str
-    info: dict = field(default_factory=dict)
+    info: dict[str, Any] = field(default_factory=dict)
 
     @property
     def set(self) -> Polytope:
@@ -81,86 +92,14 @@ class RCIResult:
         return self.P.intersect(self.C)
 
 
-# ---------------------------------------------------------------------- gains
-def lqr_gain(
-    F: np.ndarray, G: np.ndarray, Q: np.ndarray, R: np.ndarray, discount: float = 1.0
-) -> np.ndarray:
-    """Discrete-time LQR gain ``K`` for ``u = K z`` (note the sign: ``F + G K`` is the loop).
-
-    Reference states (e.g. ``v_ref``, driven only by the known input) are uncontrollable modes on
-    the unit circle, for which the Riccati equation has no stabilising solution. Pass
-    ``discount < 1`` (e.g. 0.999) to solve the discounted problem ``Σ γ^t (zᵀQz + uᵀRu)``, i.e. the
-    DARE for ``(√γ F, √γ G)``: it has a solution, and its ``K`` also contains the (discounted
-    optimal) feedforward of those reference states.
-
-    Parameters
-    ----------
-    F, G : arrays (n, n), (n, m)
-        Model (caller units).
-    Q, R : arrays (n, n), (m, m)
-        State and input weights (symmetric, ``Q >= 0``, ``R > 0``).
-
-    discount : float
-        Discount factor ``γ`` in (0, 1].
-
-    Returns
-    -------
-    ndarray (m, n)
-        ``K = -(R + Gᵀ X G)⁻¹ Gᵀ X F`` with ``X`` from :func:`scipy.linalg.solve_discrete_are`
-        (on the discounted matrices).
-    """
-    F = np.asarray(F, float)
-    G = np.asarray(G, float)
-    Q = np.atleast_2d(np.asarray(Q, float))
-    R = np.atleast_2d(np.asarray(R, float))
-    n, m = G.shape
-    if not 0.0 < discount <= 1.0:
-        raise ValueError(f"discount: got {discount}; allowed: a number in (0, 1]")
-    F = F * np.sqrt(discount)
-    G = G * np.sqrt(discount)
-    if F.shape != (n, n):
-        raise ValueError(f"F: got shape {F.shape}; allowed: ({n}, {n}) to match G")
-    if Q.shape != (n, n) or not np.allclose(Q, Q.T):
-        raise ValueError(f"Q: got shape {Q.shape}; allowed: a symmetric ({n}, {n}) matrix")
-    if R.shape != (m, m) or np.any(np.linalg.eigvalsh((R + R.T) / 2) <= 0):
-        raise ValueError(f"R: got {R}; allowed: a symmetric positive definite ({m}, {m}) matrix")
-    try:
-        X = scipy.linalg.solve_discrete_are(F, G, Q, R)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise ValueError(
-            f"F, G: the Riccati equation has no stabilising solution ({exc}); allowed: a "
-            "stabilisable pair (F, G) and Q detectable, or discount < 1 for reference states"
-        ) from exc
-    return -np.linalg.solve(R + G.T @ X @ G, G.T @ X @ F)
-
-
-def feedforward_gain(
-    F: np.ndarray,
-    G: np.ndarray,
-    E_a: np.ndarray,
-    K: np.ndarray,
-    Q: np.ndarray | None = None,
-    horizon: int = 200,
-) -> np.ndarray:
-    """Known-input feedforward ``K_a`` minimising the weighted response to a unit impulse in ``a``.
-
-    Minimises ``Σ_{t<horizon} ||Q^{1/2} (F+GK)^t (E_a + G K_a)||_F²`` (closed form, least
-    squares), a generic choice when the caller has none from physics.
-    """
-    A_cl = np.asarray(F, float) + np.asarray(G, float) @ np.asarray(K, float)
-    n = A_cl.shape[0]
-    Qm = np.eye(n) if Q is None else np.asarray(Q, float)
-    X = np.zeros((n, n))
-    M = np.eye(n)
-    for _ in range(int(horizon)):
-        X += M.T @ Qm @ M
-        M = A_cl @ M
-    G = np.asarray(G, float)
-    return -np.linalg.lstsq(G.T @ X @ G, G.T @ X @ np.asarray(E_a, float), rcond=None)[0]
-
-
 # ---------------------------------------------------------------------- helpers
-def _check_common(systems, S, C):
+#: A feedback (or feedforward) gain for all models, one per model, or None for the default.
+Gains: TypeAlias = np.ndarray | Sequence[np.ndarray] | None
+
+
+def _check_common(
+    systems: LinearSystem | Sequence[LinearSystem], S: Polytope, C: Polytope | None
+) -> tuple[list[LinearSystem], int, Polytope]:
     models = as_system_list(systems)
     n = models[0].n
     if not isinstance(S, Polytope) or S.n != n:
@@ -173,15 +112,15 @@ def _check_common(systems, S, C):
 
 
 def _box_support(M: np.ndarray, a_max: np.ndarray) -> np.ndarray:
+    """``max over |a| <= a_max of M a``, row by row (0 when there is no known input).
+
+    The closed form of :meth:`Polytope.support` for a symmetric box, kept as one matrix product:
+    the support method sums the same terms in another order, which moves the certified sets in
+    the last bit (measured: 3.6e-15 on the beam set of the circle scenario).
+    """
     if M.shape[1] == 0:
         return np.zeros(M.shape[0])
-    return np.abs(M) @ a_max
-
-
-def _support_on(A_ctx: np.ndarray, b_ctx: np.ndarray, D: np.ndarray) -> np.ndarray:
-    """max of each row of D over {A_ctx x <= b_ctx} (inf when unbounded)."""
-    poly = Polytope(A_ctx, b_ctx, n=D.shape[1])
-    return poly.support(D)
+    return np.asarray(np.abs(M) @ a_max)
 
 
 def _bounded_on(P: Polytope, C: Polytope) -> bool:
@@ -192,7 +131,18 @@ def _empty_on(P: Polytope, C: Polytope) -> bool:
     return P.intersect(C).is_empty(tol=EMPTY_TOL)
 
 
-def _result(P, C, status, rci, message, it, facets, t0, algorithm, info=None) -> RCIResult:
+def _result(
+    P: Polytope,
+    C: Polytope,
+    status: str,
+    rci: bool,
+    message: str,
+    it: int,
+    facets: Sequence[int],
+    t0: float,
+    algorithm: str,
+    info: dict[str, Any] | None = None,
+) -> RCIResult:
     return RCIResult(
         P=P, C=C, status=status, rci=rci, message=message, iterations=it,
         facets=tuple(int(f) for f in facets), wall_time_s=time.perf_counter() - t0,
@@ -200,13 +150,24 @@ def _result(P, C, status, rci, message, it, facets, t0, algorithm, info=None) ->
     )
 
 
+def _cap_reason(
+    t0: float, time_budget_s: float | None, facet_cap: int | None, n_facets: int
+) -> str | None:
+    """Which cap (facet cap first, then time) ends an iteration, or None."""
+    if facet_cap is not None and n_facets > facet_cap:
+        return f"facet cap {facet_cap}"
+    if time_budget_s is not None and time.perf_counter() - t0 > time_budget_s:
+        return f"time budget {time_budget_s} s"
+    return None
+
+
 # ---------------------------------------------------------------------- (b) RPI inner set
 def rpi_inner(
     systems: LinearSystem | Sequence[LinearSystem],
     S: Polytope,
     C: Polytope | None = None,
-    K: np.ndarray | Sequence[np.ndarray] | None = None,
-    K_a: np.ndarray | Sequence[np.ndarray] | None = None,
+    K: Gains = None,
+    K_a: Gains = None,
     max_iter: int = 5000,
     margin: float = CERT_MARGIN,
     time_budget_s: float | None = None,
@@ -260,67 +221,28 @@ def rpi_inner(
     """
     t0 = time.perf_counter()
     models, n, C = _check_common(systems, S, C)
-    m, p = models[0].m, models[0].p
-    Ks = _per_model(K, len(models), (m, n), "K")
-    if Ks is None:
-        try:
-            k0 = lqr_gain(models[0].F, models[0].G, np.eye(n), np.eye(m))
-        except ValueError:
-            # reference states (uncontrollable modes at 1): the discounted problem has a solution
-            k0 = lqr_gain(models[0].F, models[0].G, np.eye(n), np.eye(m), discount=0.999)
-        Ks = [k0] * len(models)
-    Kas = _per_model(K_a, len(models), (m, p), "K_a")
-    if Kas is None:
-        Kas = [np.zeros((m, p))] * len(models)
+    Ks, Kas = _closed_loop_gains(models, K, K_a)
     A_cl = [s.F + s.G @ k for s, k in zip(models, Ks, strict=True)]
     D_a = [s.E_a + s.G @ ka for s, ka in zip(models, Kas, strict=True)]
-    info = {"K": [k.tolist() for k in Ks], "K_a": [k.tolist() for k in Kas], "margin": margin}
-    rows_A = [S.A]
-    rows_b = [S.b]
-    for s, k, ka in zip(models, Ks, Kas, strict=True):
-        rows_A.append(s.U_A @ k)
-        rows_b.append(s.U_b - _box_support(s.U_A @ ka, s.a_max))
-        if s.has_mixed:
-            My = s.Y_u @ ka + s.Y_a
-            rows_A.append(s.Y_z + s.Y_u @ k)
-            rows_b.append(s.Y_b - _box_support(My, s.a_max))
-    P = Polytope(np.vstack(rows_A), np.concatenate(rows_b), n=n)
-    P = P.minimal(context=C)
+    info: dict[str, Any] = {
+        "K": [k.tolist() for k in Ks], "K_a": [k.tolist() for k in Kas], "margin": margin,
+    }
+    P = _closed_loop_constraints(models, S, Ks, Kas).minimal(context=C)
     facets = [P.n_facets]
     if _empty_on(P, C):
         return _result(P, C, "empty", False, "the constraint set S ∩ U_K ∩ Y_K is empty on C",
                        0, facets, t0, "rpi_inner", info)
     frontier_A, frontier_b = P.A, P.b
     for it in range(1, max_iter + 1):
-        cand_A, cand_b = [], []
-        for s, Acl, Da in zip(models, A_cl, D_a, strict=True):
-            cand_A.append(frontier_A @ Acl)
-            cand_b.append(
-                frontier_b - _box_support(frontier_A @ Da, s.a_max)
-                - s.disturbance_tightening(frontier_A) - margin
-            )
+        cand_A, cand_b = _closed_loop_predecessors(models, A_cl, D_a, frontier_A, frontier_b,
+                                                   margin)
         ctx = P.intersect(C)
         merged = False
         if len(models) > 1 and merge_models:
-            lo, hi = ctx.bounding_box()
-            if np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)):
-                # one row per frontier row: the mean normal, with the rhs tightened so that it
-                # implies every model's row on the current box (which contains the final set)
-                N = np.stack(cand_A)  # (models, rows, n)
-                g = np.stack(cand_b)
-                n_mean = N.mean(axis=0)
-                dev = N - n_mean[None]
-                h_box = np.where(dev > 0, dev * hi, dev * lo).sum(axis=2)
-                width = np.abs(n_mean) @ (hi - lo)
-                cheap = np.max(h_box, axis=0) <= merge_rel * np.maximum(width, 1e-12)
-                if np.any(cheap):
-                    rest = ~cheap
-                    cand_A = [n_mean[cheap]] + [Nj[rest] for Nj in N]
-                    cand_b = [np.min(g - h_box, axis=0)[cheap]] + [gj[rest] for gj in g]
-                    merged = True
+            cand_A, cand_b, merged = _merge_model_rows(cand_A, cand_b, ctx, merge_rel)
         info["merged_models"] = merged or info.get("merged_models", False)
         cand = Polytope(np.vstack(cand_A), np.concatenate(cand_b), n=n)
-        h = _support_on(ctx.A, ctx.b, cand.A) if cand.n_facets else np.zeros(0)
+        h = ctx.support(cand.A) if cand.n_facets else np.zeros(0)
         new = h > cand.b + REDUNDANCY_TOL
         if not np.any(new):
             P = P.minimal(context=C)
@@ -334,11 +256,9 @@ def rpi_inner(
                            it, facets, t0, "rpi_inner", info)
         add = Polytope(cand.A[new], cand.b[new], n=n)
         # keep only the new rows that are irredundant among themselves on C ∩ P
-        allA = np.vstack([add.A, P.A])
-        allb = np.concatenate([add.b, P.b])
-        keep = _irredundant_rows(add.A, add.b, np.vstack([P.A, C.A]), np.concatenate([P.b, C.b]))
+        keep = irredundant_rows(add.A, add.b, np.vstack([P.A, C.A]), np.concatenate([P.b, C.b]))
         if keep is None:
-            P = Polytope(allA, allb, n=n)
+            P = Polytope(np.vstack([add.A, P.A]), np.concatenate([add.b, P.b]), n=n)
             facets.append(P.n_facets)
             return _result(P, C, "empty", False,
                            f"the closed-loop invariant set is empty on C (iteration {it}); the "
@@ -366,7 +286,88 @@ def rpi_inner(
                    max_iter, facets, t0, "rpi_inner", info)
 
 
-def _per_model(K, count: int, shape: tuple[int, int], name: str) -> list[np.ndarray] | None:
+def _closed_loop_gains(
+    models: list[LinearSystem], K: Gains, K_a: Gains
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """One ``(K, K_a)`` per model; defaults: LQR with identity weights on the first model, no
+    feedforward."""
+    n, m, p = models[0].n, models[0].m, models[0].p
+    Ks = _per_model(K, len(models), (m, n), "K")
+    if Ks is None:
+        try:
+            k0 = lqr_gain(models[0].F, models[0].G, np.eye(n), np.eye(m))
+        except ValueError:
+            # reference states (uncontrollable modes at 1): the discounted problem has a solution
+            k0 = lqr_gain(models[0].F, models[0].G, np.eye(n), np.eye(m), discount=0.999)
+        Ks = [k0] * len(models)
+    Kas = _per_model(K_a, len(models), (m, p), "K_a")
+    if Kas is None:
+        Kas = [np.zeros((m, p))] * len(models)
+    return Ks, Kas
+
+
+def _closed_loop_constraints(
+    models: list[LinearSystem], S: Polytope, Ks: list[np.ndarray], Kas: list[np.ndarray]
+) -> Polytope:
+    """``S ∩ U_K ∩ Y_K``: the state constraints and, for every model, the input and mixed
+    constraints mapped through ``u = K z + K_a a`` for every ``a`` in the box."""
+    rows_A = [S.A]
+    rows_b = [S.b]
+    for s, k, ka in zip(models, Ks, Kas, strict=True):
+        rows_A.append(s.U_A @ k)
+        rows_b.append(s.U_b - _box_support(s.U_A @ ka, s.a_max))
+        if s.has_mixed:
+            My = s.Y_u @ ka + s.Y_a
+            rows_A.append(s.Y_z + s.Y_u @ k)
+            rows_b.append(s.Y_b - _box_support(My, s.a_max))
+    return Polytope(np.vstack(rows_A), np.concatenate(rows_b), n=S.n)
+
+
+def _closed_loop_predecessors(
+    models: list[LinearSystem],
+    A_cl: list[np.ndarray],
+    D_a: list[np.ndarray],
+    frontier_A: np.ndarray,
+    frontier_b: np.ndarray,
+    margin: float,
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Per model, the rows ``h (F+GK) z <= g - h_box - h_W - margin`` of the frontier rows."""
+    cand_A, cand_b = [], []
+    for s, Acl, Da in zip(models, A_cl, D_a, strict=True):
+        cand_A.append(frontier_A @ Acl)
+        cand_b.append(
+            frontier_b - _box_support(frontier_A @ Da, s.a_max)
+            - s.disturbance_tightening(frontier_A) - margin
+        )
+    return cand_A, cand_b
+
+
+def _merge_model_rows(
+    cand_A: list[np.ndarray], cand_b: list[np.ndarray], ctx: Polytope, merge_rel: float
+) -> tuple[list[np.ndarray], list[np.ndarray], bool]:
+    """One row per frontier row where the models' rows nearly agree: the mean normal, with the
+    right-hand side tightened so that it implies every model's row on the bounding box of the
+    current set (which contains the final set)."""
+    lo, hi = ctx.bounding_box()
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        return cand_A, cand_b, False
+    N = np.stack(cand_A)  # (models, rows, n)
+    g = np.stack(cand_b)
+    n_mean = N.mean(axis=0)
+    dev = N - n_mean[None]
+    box = Polytope.from_box(lo, hi)
+    h_box = box.support(dev.reshape(-1, dev.shape[2])).reshape(dev.shape[:2])
+    width = np.abs(n_mean) @ (hi - lo)
+    cheap = np.max(h_box, axis=0) <= merge_rel * np.maximum(width, 1e-12)
+    if not np.any(cheap):
+        return cand_A, cand_b, False
+    rest = ~cheap
+    merged_A = [n_mean[cheap]] + [Nj[rest] for Nj in N]
+    merged_b = [np.min(g - h_box, axis=0)[cheap]] + [gj[rest] for gj in g]
+    return merged_A, merged_b, True
+
+
+def _per_model(K: Gains, count: int, shape: tuple[int, int], name: str) -> list[np.ndarray] | None:
     if K is None:
         return None
     if isinstance(K, np.ndarray) or (
@@ -425,7 +426,7 @@ def max_rci(
     models, n, C = _check_common(systems, S, C)
     P = S.minimal(context=C)
     facets = [P.n_facets]
-    info: dict = {"margin": margin}
+    info: dict[str, Any] = {"margin": margin}
     if _empty_on(P, C):
         return _result(P, C, "empty", False, "S ∩ C is empty", 0, facets, t0, "max_rci", info)
     deadline = None if time_budget_s is None else t0 + time_budget_s
@@ -495,11 +496,11 @@ def grow_rci(
 
     With a reference domain the inclusion ``C ∩ Ω ⊆ Pre(Ω)`` only holds on ``C``, while the
     successor ``z+`` may leave ``C`` for box values of ``a`` the reference generator never uses;
-    then ``z+ ∈ Ω`` does not imply ``z+ ∈ Pre(Ω)`` and the argument above (and DESIGN section 6's
-    claim) breaks. So every iterate is *checked* before it is accepted: one LP per vertex of
-    ``C ∩ K``, vertex of the known-input box and model (is there an admissible ``u`` with the
-    successor in ``K ⊖ margin`` for every ``w``? by convexity this decides RCI). The result is
-    the last accepted iterate; ``info["certified"]`` lists the check per iteration.
+    then ``z+ ∈ Ω`` does not imply ``z+ ∈ Pre(Ω)`` and the argument above (the plain one, see
+    docs/theory.md §6) breaks. So every iterate is *checked* before it is accepted: one LP per
+    vertex of ``C ∩ K``, vertex of the known-input box and model (is there an admissible ``u``
+    with the successor in ``K ⊖ margin`` for every ``w``? by convexity this decides RCI). The
+    result is the last accepted iterate; ``info["certified"]`` lists the check per iteration.
 
     Parameters
     ----------
@@ -538,20 +539,12 @@ def grow_rci(
     models, n, C = _check_common(systems, S, C)
     if not isinstance(seed_P, Polytope) or seed_P.n != n:
         raise ValueError(f"seed: got {seed!r}; allowed: a Polytope or RCIResult of dimension {n}")
-    info: dict = {"margin": margin, "certified": []}
-    ctx_S = S.intersect(C)
+    info: dict[str, Any] = {"margin": margin, "certified": []}
     K = seed_P.minimal(context=C)
     facets = [K.n_facets]
-    if _empty_on(K, C):
-        return _result(K, C, "empty", False, "the seed is empty on C", 0, facets, t0,
-                       "grow_rci", info)
-    if not _bounded_on(K, C):
-        return _result(K, C, "unbounded", False, "the seed is unbounded on C", 0, facets, t0,
-                       "grow_rci", info)
-    if not (ctx_S.contains_polytope(K.intersect(C)) and _vertex_check(models, K, C, margin / 2)):
-        return _result(K, C, "error", False,
-                       "the seed is not RCI (C ∩ K ⊄ S or some vertex cannot be kept in K); "
-                       "start from an RCI set", 0, facets, t0, "grow_rci", info)
+    defect = _seed_defect(models, S, K, C, margin)
+    if defect is not None:
+        return _result(K, C, defect[0], False, defect[1], 0, facets, t0, "grow_rci", info)
     best, best_it = K, 0
     for it in range(1, max_iter + 1):
         try:
@@ -567,21 +560,10 @@ def grow_rci(
                            f"the predecessor computation failed in iteration {it} ({exc}); "
                            f"returning the last certified iterate ({best_it})", it - 1, facets,
                            t0, "grow_rci", info)
-        if template:
-            target = S.intersect(Q).minimal(context=C)
-            K_new = _template_step(K, C, target)
-            if np.max(K_new.b - K.b) <= 1e-6 * max(1.0, float(np.max(np.abs(K.b)))):
-                info["certified"].append(True)
-                return _result(best, C, "converged", True,
-                               f"template fixed point reached after {it} iterations",
-                               it, facets, t0, "grow_rci", info)
-        else:
-            K_new = S.intersect(Q).minimal(context=C)
-        if K.intersect(C).contains_polytope(K_new.intersect(C)):
+        K_new, fixed_point = _next_iterate(K, S, Q, C, template)
+        if fixed_point is not None:
             info["certified"].append(True)
-            what = "template fixed point" if template else "fixed point (maximal RCI set)"
-            return _result(best, C, "converged", True,
-                           f"{what} reached after {it} iterations",
+            return _result(best, C, "converged", True, f"{fixed_point} after {it} iterations",
                            it, facets, t0, "grow_rci", info)
         K = K_new
         facets.append(K.n_facets)
@@ -589,11 +571,7 @@ def grow_rci(
         info["certified"].append(bool(certified))
         if certified:
             best, best_it = K, it
-        stop = None
-        if time_budget_s is not None and time.perf_counter() - t0 > time_budget_s:
-            stop = f"time budget {time_budget_s} s"
-        if facet_cap is not None and K.n_facets > facet_cap:
-            stop = f"facet cap {facet_cap}"
+        stop = _cap_reason(t0, time_budget_s, facet_cap, K.n_facets)
         if stop:
             return _result(best, C, "stopped", True,
                            f"{stop} reached after {it} iterations; returning the last certified "
@@ -601,6 +579,38 @@ def grow_rci(
     return _result(best, C, "stopped", True,
                    f"iteration cap {max_iter} reached; returning the last certified iterate "
                    f"({best_it})", max_iter, facets, t0, "grow_rci", info)
+
+
+def _seed_defect(
+    models: list[LinearSystem], S: Polytope, K: Polytope, C: Polytope, margin: float
+) -> tuple[str, str] | None:
+    """``(status, message)`` when the seed cannot start the growth, else None."""
+    if _empty_on(K, C):
+        return "empty", "the seed is empty on C"
+    if not _bounded_on(K, C):
+        return "unbounded", "the seed is unbounded on C"
+    if not (S.intersect(C).contains_polytope(K.intersect(C))
+            and _vertex_check(models, K, C, margin / 2)):
+        return "error", ("the seed is not RCI (C ∩ K ⊄ S or some vertex cannot be kept in K); "
+                         "start from an RCI set")
+    return None
+
+
+def _next_iterate(
+    K: Polytope, S: Polytope, Q: Polytope, C: Polytope, template: bool
+) -> tuple[Polytope, str | None]:
+    """The next iterate from ``Q = Pre_box(K ⊖ margin)``, and what fixed point it is, if one."""
+    target = S.intersect(Q).minimal(context=C)
+    if template:
+        K_new = _template_step(K, C, target)
+        if np.max(K_new.b - K.b) <= 1e-6 * max(1.0, float(np.max(np.abs(K.b)))):
+            return K_new, "template fixed point reached"
+    else:
+        K_new = target
+    if K.intersect(C).contains_polytope(K_new.intersect(C)):
+        what = "template fixed point" if template else "fixed point (maximal RCI set)"
+        return K_new, f"{what} reached"
+    return K_new, None
 
 
 def _template_step(K: Polytope, C: Polytope, target: Polytope, rounds: int = 4) -> Polytope:

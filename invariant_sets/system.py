@@ -13,11 +13,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .polytope import Polytope, box_vertices
 
+__all__ = ["LinearSystem", "as_system_list"]
 
-def _mat(x, name: str, shape: tuple[int | None, int | None]) -> np.ndarray:
+
+def _mat(x: ArrayLike, name: str, shape: tuple[int | None, int | None]) -> np.ndarray:
     arr = np.asarray(x, dtype=float)
     if arr.ndim == 1 and shape[1] == 1:
         arr = arr.reshape(-1, 1)
@@ -31,7 +34,7 @@ def _mat(x, name: str, shape: tuple[int | None, int | None]) -> np.ndarray:
     return arr
 
 
-def _vec(x, name: str, size: int | None) -> np.ndarray:
+def _vec(x: ArrayLike, name: str, size: int | None) -> np.ndarray:
     arr = np.asarray(x, dtype=float).ravel()
     if size is not None and arr.size != size:
         raise ValueError(f"{name}: got length {arr.size}; allowed: length {size}")
@@ -40,7 +43,7 @@ def _vec(x, name: str, size: int | None) -> np.ndarray:
     return arr
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, init=False)
 class LinearSystem:
     """``z+ = F z + G u + E_a a + E_w w`` with input, known-input, disturbance and mixed sets.
 
@@ -62,6 +65,11 @@ class LinearSystem:
         Input set ``U = {u : U_A u <= U_b}``; must be non-empty.
     Y_z, Y_u, Y_a, Y_b : arrays, optional
         Mixed constraints ``Y_z z + Y_u u + Y_a a <= Y_b`` (all four or none).
+
+    Notes
+    -----
+    Every attribute is a read-only float array after construction; absent mixed constraints are
+    stored as empty arrays of shapes ``(0, n), (0, m), (0, p), (0,)``.
     """
 
     F: np.ndarray
@@ -73,46 +81,78 @@ class LinearSystem:
     W_b: np.ndarray
     U_A: np.ndarray
     U_b: np.ndarray
-    Y_z: np.ndarray | None = None
-    Y_u: np.ndarray | None = None
-    Y_a: np.ndarray | None = None
-    Y_b: np.ndarray | None = None
+    Y_z: np.ndarray
+    Y_u: np.ndarray
+    Y_a: np.ndarray
+    Y_b: np.ndarray
     _W: Polytope = field(init=False, repr=False)
 
-    def __post_init__(self) -> None:
-        F = _mat(self.F, "F", (None, None))
+    def __init__(
+        self,
+        F: ArrayLike,
+        G: ArrayLike,
+        E_a: ArrayLike,
+        a_max: ArrayLike,
+        E_w: ArrayLike,
+        W_A: ArrayLike,
+        W_b: ArrayLike,
+        U_A: ArrayLike,
+        U_b: ArrayLike,
+        Y_z: ArrayLike | None = None,
+        Y_u: ArrayLike | None = None,
+        Y_a: ArrayLike | None = None,
+        Y_b: ArrayLike | None = None,
+    ) -> None:
+        # written out (not generated) so that the attributes are typed as the arrays they are
+        # after validation, while the optional mixed constraints may be passed as None
+        self._validate(F, G, E_a, a_max, E_w, W_A, W_b, U_A, U_b, (Y_z, Y_u, Y_a, Y_b))
+
+    def _validate(
+        self,
+        F_in: ArrayLike,
+        G_in: ArrayLike,
+        E_a_in: ArrayLike,
+        a_max_in: ArrayLike,
+        E_w_in: ArrayLike,
+        W_A_in: ArrayLike,
+        W_b_in: ArrayLike,
+        U_A_in: ArrayLike,
+        U_b_in: ArrayLike,
+        ys: tuple[ArrayLike | None, ArrayLike | None, ArrayLike | None, ArrayLike | None],
+    ) -> None:
+        F = _mat(F_in, "F", (None, None))
         n = F.shape[0]
         if F.shape != (n, n):
             raise ValueError(f"F: got shape {F.shape}; allowed: a square (n, n) array")
-        G = _mat(self.G, "G", (n, None))
+        G = _mat(G_in, "G", (n, None))
         m = G.shape[1]
         if m < 1:
             raise ValueError("G: got 0 columns; allowed: at least one input")
-        E_a = np.asarray(self.E_a, dtype=float)
+        E_a = np.asarray(E_a_in, dtype=float)
         if E_a.size == 0:
             E_a = np.zeros((n, 0))
         E_a = _mat(E_a, "E_a", (n, None))
         p = E_a.shape[1]
-        a_max = _vec(self.a_max, "a_max", p)
+        a_max = _vec(a_max_in, "a_max", p)
         if np.any(a_max < 0):
             raise ValueError(f"a_max: got {a_max}; allowed: non-negative half-widths")
-        E_w = _mat(self.E_w, "E_w", (n, None))
+        E_w = _mat(E_w_in, "E_w", (n, None))
         q = E_w.shape[1]
-        W_A = _mat(self.W_A, "W_A", (None, q))
-        W_b = _vec(self.W_b, "W_b", W_A.shape[0])
-        U_A = _mat(self.U_A, "U_A", (None, m))
-        U_b = _vec(self.U_b, "U_b", U_A.shape[0])
-        ys = (self.Y_z, self.Y_u, self.Y_a, self.Y_b)
+        W_A = _mat(W_A_in, "W_A", (None, q))
+        W_b = _vec(W_b_in, "W_b", W_A.shape[0])
+        U_A = _mat(U_A_in, "U_A", (None, m))
+        U_b = _vec(U_b_in, "U_b", U_A.shape[0])
         if any(y is not None for y in ys) and not all(y is not None for y in ys):
             raise ValueError(
                 "Y_z, Y_u, Y_a, Y_b: got some but not all; allowed: all four or none"
             )
-        if self.Y_b is not None and np.asarray(self.Y_b).size > 0:
-            Y_b = _vec(self.Y_b, "Y_b", None)
+        Y_z_in, Y_u_in, Y_a_in, Y_b_in = ys
+        if Y_b_in is not None and np.asarray(Y_b_in).size > 0:
+            Y_b = _vec(Y_b_in, "Y_b", None)
             ny = Y_b.size
-            Y_z = _mat(self.Y_z, "Y_z", (ny, n))
-            Y_u = _mat(self.Y_u, "Y_u", (ny, m))
-            Ya = np.asarray(self.Y_a, dtype=float)
+            Y_z = _mat(np.asarray(Y_z_in, dtype=float), "Y_z", (ny, n))
+            Y_u = _mat(np.asarray(Y_u_in, dtype=float), "Y_u", (ny, m))
+            Ya = np.asarray(Y_a_in, dtype=float)
             Y_a = np.zeros((ny, 0)) if p == 0 and Ya.size == 0 else _mat(Ya, "Y_a", (ny, p))
         else:
             Y_z, Y_u, Y_a, Y_b = np.zeros((0, n)), np.zeros((0, m)), np.zeros((0, p)), np.zeros(0)
@@ -137,22 +177,22 @@ class LinearSystem:
     @property
     def n(self) -> int:
         """State dimension."""
-        return self.F.shape[0]
+        return int(self.F.shape[0])
 
     @property
     def m(self) -> int:
         """Input dimension."""
-        return self.G.shape[1]
+        return int(self.G.shape[1])
 
     @property
     def p(self) -> int:
         """Known-input dimension."""
-        return self.E_a.shape[1]
+        return int(self.E_a.shape[1])
 
     @property
     def q(self) -> int:
         """Disturbance dimension."""
-        return self.E_w.shape[1]
+        return int(self.E_w.shape[1])
 
     @property
     def W(self) -> Polytope:
@@ -167,7 +207,7 @@ class LinearSystem:
     @property
     def has_mixed(self) -> bool:
         """Whether mixed constraints ``Y`` are present."""
-        return self.Y_b.size > 0
+        return bool(self.Y_b.size > 0)
 
     def a_vertices(self) -> np.ndarray:
         """Vertices of the known-input box, shape (2^p', p) (one empty row when p = 0)."""
@@ -179,13 +219,13 @@ class LinearSystem:
             return np.zeros(0)
         return self._W.support(A @ self.E_w)
 
-    def step(self, z: np.ndarray, u: np.ndarray, a: np.ndarray, w: np.ndarray) -> np.ndarray:
+    def step(self, z: ArrayLike, u: ArrayLike, a: ArrayLike, w: ArrayLike) -> np.ndarray:
         """One step of the dynamics."""
         z = np.asarray(z, float)
         out = self.F @ z + self.G @ np.atleast_1d(u) + self.E_w @ np.atleast_1d(w)
         if self.p:
             out = out + self.E_a @ np.atleast_1d(a)
-        return out
+        return np.asarray(out)
 
 
 def as_system_list(systems: LinearSystem | Sequence[LinearSystem]) -> list[LinearSystem]:

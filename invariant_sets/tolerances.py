@@ -28,6 +28,16 @@ order 1 to 1e4; the tolerances are then far below any physical resolution.
 
 from __future__ import annotations
 
+__all__ = [
+    "CERT_MARGIN",
+    "EMPTY_TOL",
+    "FEAS_TOL",
+    "HIGHS_OPTIONS",
+    "REDUNDANCY_TOL",
+    "VERIFY_TOL",
+    "ZERO_ROW_TOL",
+]
+
 FEAS_TOL: float = 1e-9
 REDUNDANCY_TOL: float = 1e-9
 ZERO_ROW_TOL: float = 1e-12

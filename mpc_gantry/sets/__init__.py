@@ -1,0 +1,36 @@
+"""The set layer: the verified invariant-set pair of a scenario and its certificate bank.
+
+Three modules, in the order a set pair is made:
+
+* :mod:`~mpc_gantry.sets.problems` — the per-axis set problems assembled from the models and the
+  error budget (input limits, the residual set ``W``, the known-input box, the contract between
+  the axes, the state constraints ``S`` and the reference domain ``C``), and the design key that
+  hashes everything they depend on;
+* :mod:`~mpc_gantry.sets.compute` — computation with :mod:`invariant_sets`, independent
+  verification of every model, the consistency checks between the axes, and the certified bounds
+  (:func:`compute_pair` returns a :class:`SetPair`);
+* :mod:`~mpc_gantry.sets.cache` — the certificate bank on disk: :func:`save_pair`,
+  :func:`load_pair` (refuses corrupted and stale banks) and :func:`get_pair` (the cache).
+
+The names below are the ones the other layers use; the modules hold the rest.
+"""
+
+from .cache import PRODUCER, REBUILD_COMMAND, default_cache_dir, get_pair, load_pair, save_pair
+from .compute import AxisSet, Consistency, SetPair, compute_axis, compute_pair
+from .problems import AxisProblem, design_key
+
+__all__ = [
+    "PRODUCER",
+    "REBUILD_COMMAND",
+    "AxisProblem",
+    "AxisSet",
+    "Consistency",
+    "SetPair",
+    "compute_axis",
+    "compute_pair",
+    "default_cache_dir",
+    "design_key",
+    "get_pair",
+    "load_pair",
+    "save_pair",
+]

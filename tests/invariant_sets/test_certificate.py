@@ -181,3 +181,20 @@ def test_bank_failed_write_leaves_old_bank(bank_dir, head):
         write_bank(d, [{"name": "bad", "P": "not a polytope", "system": sys, "S": S}])
     assert len(read_bank(d).certificates) == 2
     assert sorted(p.name for p in d.parent.iterdir()) == ["bank"]
+
+
+def test_the_caller_names_the_producer_and_the_rebuild_command(tmp_path, head, head_rpi):
+    sys, S, C = head
+    d = tmp_path / "bank"
+    manifest = write_bank(d, [{"name": "x", "P": head_rpi.P, "system": sys, "S": S, "C": C}],
+                          producer="mytool 2.3")
+    assert manifest["producer"] == "mytool 2.3"
+    cert = read_bank(d).certificates[0]
+    assert cert.metadata["producer"] == "mytool 2.3"
+    assert cert.metadata["invariant_sets_version"] == manifest["invariant_sets_version"]
+    (d / "manifest.json").unlink()
+    with pytest.raises(CertificateError, match=r"rebuild the set bank \(mytool rebuild\)"):
+        read_bank(d, rebuild_hint="mytool rebuild")
+    # without a hint the refusal still says what to do, in neutral words
+    with pytest.raises(CertificateError, match="rebuild the set bank instead of using this file"):
+        read_bank(d)

@@ -1,0 +1,301 @@
+"""The certificate bank of a set pair on disk: writing, loading with stale refusal, the cache.
+
+A pair is stored as a bank of :mod:`invariant_sets.certificate` files (one per model: the head,
+and the shared beam set once per segment model) with a manifest that carries the design key, the
+allocation, the bounds and the consistency checks (docs/theory.md §9). :func:`load_pair` refuses
+(:class:`~mpc_gantry.errors.CacheError`) a corrupted bank, one built for other design inputs, and
+one whose stored models differ from the models this toolbox builds for the scenario today;
+:func:`get_pair` then rebuilds.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from invariant_sets import Certificate, CertificateError, Polytope, read_bank, write_bank
+from mpc_gantry import __version__
+from mpc_gantry.errors import CacheError
+from mpc_gantry.machine.parameters import Machine
+from mpc_gantry.models.budget import Allocation, CertifiedBounds
+
+from .compute import AxisSet, Consistency, SetPair, compute_pair
+from .problems import (
+    AxisProblem,
+    SetScenario,
+    beam_problem_for,
+    design_inputs,
+    design_key,
+    head_problem_for,
+    scenario_models,
+)
+
+__all__ = [
+    "PRODUCER",
+    "REBUILD_COMMAND",
+    "default_cache_dir",
+    "get_pair",
+    "load_pair",
+    "save_pair",
+]
+
+#: Who wrote a bank, stored in every certificate and manifest.
+PRODUCER = f"mpc-gantry {__version__}"
+#: What a refused bank's message tells the user to run.
+REBUILD_COMMAND = "mpc-gantry sets build ..."
+
+#: Arrays of a stored model that must match the model built for the scenario today.
+_MODEL_ARRAYS = ("F", "G", "E_a", "E_w", "W_A", "W_b", "U_A", "U_b", "a_max")
+
+
+def _axis_meta(ax: AxisSet) -> dict[str, Any]:
+    return {
+        "algorithm": ax.algorithm,
+        "status": ax.status,
+        "iterations": ax.iterations,
+        "facets_per_iteration": list(ax.facets),
+        "n_facets": ax.n_facets,
+        "wall_time_s": ax.wall_time_s,
+        "extents": ax.extents,
+        "verification": ax.verification,
+        "info": ax.problem.info,
+    }
+
+
+def _pair_metadata(pair: SetPair, scenario: SetScenario, machine: Machine) -> dict[str, Any]:
+    g = pair.grid
+    adjacency = [[s, s + 1] for s in range(g.count - 1)]
+    return {
+        "design_key": pair.key,
+        "design_inputs": design_inputs(scenario, machine),
+        "scenario": scenario.name,
+        "machine": machine.name,
+        "grid": {"lo": g.lo, "hi": g.hi, "count": g.count, "edges": g.edges.tolist()},
+        "allocation": asdict(pair.allocation),
+        "bounds": asdict(pair.bounds),
+        "consistency": pair.consistency.checks,
+        "head": _axis_meta(pair.head),
+        "beam": _axis_meta(pair.beam),
+        # One beam set shared by every segment model: the set each segment hands over to is the
+        # same set, verified for each model, so every adjacent pair is switching-safe
+        # (docs/theory.md §7).
+        "switching": {
+            "method": "one beam set verified for every segment model",
+            "adjacency_pairs_checked": adjacency,
+            "verified": bool(pair.beam.verification["passed"]),
+        },
+    }
+
+
+def _axis_entries(
+    pair: SetPair, ax: AxisSet, scenario: SetScenario, machine: Machine
+) -> list[dict[str, Any]]:
+    """One bank entry (arguments of :func:`invariant_sets.save_certificate`) per model."""
+    pb = ax.problem
+    P = Polytope(ax.A, ax.b)
+    S = Polytope(pb.S_A, pb.S_b)
+    C = Polytope(pb.C_A, pb.C_b)
+    entries = []
+    for i, (mdl, sys_i) in enumerate(zip(pb.models, pb.systems, strict=True)):
+        name = "head" if pb.axis == "x" else f"beam_seg{i:02d}"
+        seg = None
+        if pb.axis == "y":
+            e = pair.grid.edges
+            seg = [float(e[i]), float(e[i + 1])]
+        entries.append(
+            {
+                "name": name,
+                "P": P,
+                "system": sys_i,
+                "S": S,
+                "C": C,
+                "coordinates": list(mdl.state_names),
+                "units": list(mdl.state_units),
+                "metadata": {
+                    "axis": pb.axis,
+                    "segment": i if pb.axis == "y" else None,
+                    "segment_interval_m": seg,
+                    "x_bar_m": mdl.x_bar_m,
+                    "inputs": list(mdl.input_names),
+                    "input_units": list(mdl.input_units),
+                    "known_inputs": list(mdl.known_names),
+                    "known_units": list(mdl.known_units),
+                    "disturbance": list(mdl.residual_names),
+                    "disturbance_units": list(mdl.residual_units),
+                    "design_key": pair.key,
+                    "scenario": scenario.name,
+                    "machine": machine.name,
+                    "Ts_s": mdl.Ts,
+                },
+                "algorithm": ax.algorithm,
+                "verification": ax.verification,
+            }
+        )
+    return entries
+
+
+def save_pair(
+    pair: SetPair, directory: str | Path, scenario: SetScenario, machine: Machine
+) -> dict[str, Any]:
+    """Write the pair as a certificate bank (one file per model) with a manifest, atomically.
+
+    Parameters
+    ----------
+    pair : SetPair
+        The verified pair.
+    directory : str or Path
+        The bank directory (replaced as a whole).
+    scenario : Scenario
+        The scenario the pair was computed for.
+    machine : Machine
+        The machine the pair was computed for.
+
+    Returns
+    -------
+    dict
+        The manifest written.
+    """
+    entries = [e for ax in (pair.head, pair.beam)
+               for e in _axis_entries(pair, ax, scenario, machine)]
+    return write_bank(directory, entries, bank_metadata=_pair_metadata(pair, scenario, machine),
+                      producer=PRODUCER)
+
+
+def _stale(where: object, what: str) -> CacheError:
+    return CacheError(f"{where}: {what}; rebuild it with `mpc-gantry sets build`")
+
+
+def _stored_axis(
+    directory: str | Path, pb: AxisProblem, meta: dict[str, Any], certs: dict[str, Certificate]
+) -> AxisSet:
+    """The axis set stored in the bank, after checking its models against ``pb``'s."""
+    idx: list[int | None] = [None] if pb.axis == "x" else list(range(len(pb.systems)))
+    first: Certificate | None = None
+    for i, sys_i in zip(idx, pb.systems, strict=True):
+        c = certs.get(pb.axis + str(i))
+        if c is None:
+            raise CacheError(f"{directory}: the bank lacks the {pb.axis}-axis set {i}")
+        for name in _MODEL_ARRAYS:
+            if not np.allclose(c.arrays[name], getattr(sys_i, name), rtol=1e-10, atol=1e-12):
+                raise _stale(c.path, f"stored {name} differs from the model this toolbox builds "
+                                     "(stale or edited bank)")
+        if first is None:
+            first = c
+        elif not (np.array_equal(c.arrays["A"], first.arrays["A"])
+                  and np.array_equal(c.arrays["b"], first.arrays["b"])):
+            raise CacheError(f"{c.path}: the shared beam set differs between segments")
+    assert first is not None  # every axis has at least one model
+    return AxisSet(
+        problem=pb,
+        A=first.arrays["A"],
+        b=first.arrays["b"],
+        algorithm=meta["algorithm"],
+        status=meta["status"],
+        iterations=meta["iterations"],
+        facets=tuple(meta["facets_per_iteration"]),
+        wall_time_s=meta["wall_time_s"],
+        verification=meta["verification"],
+        extents=meta["extents"],
+    )
+
+
+def load_pair(directory: str | Path, scenario: SetScenario, machine: Machine) -> SetPair:
+    """Load a bank written by :func:`save_pair` for this scenario and machine.
+
+    The axis problems are rebuilt from the scenario (with the stored allocation and the stored
+    bounds on the head disturbance and the head force) and compared with what the bank holds.
+
+    Parameters
+    ----------
+    directory : str or Path
+        The bank directory.
+    scenario : Scenario
+        The scenario the pair is wanted for.
+    machine : Machine
+        The machine the pair is wanted for.
+
+    Raises
+    ------
+    CacheError
+        The bank is corrupted, of another schema, or stale (computed for other inputs).
+    """
+    try:
+        bank = read_bank(directory, rebuild_hint=REBUILD_COMMAND)
+    except CertificateError as exc:
+        raise CacheError(str(exc)) from None
+    meta = bank.manifest.get("bank_metadata") or bank.manifest.get("metadata") or {}
+    key = design_key(scenario, machine)
+    if meta.get("design_key") != key:
+        raise _stale(directory, f"stale set bank (built for design "
+                                f"{str(meta.get('design_key'))[:12]}, this scenario needs "
+                                f"{key[:12]})")
+    sm = scenario_models(scenario, machine)
+    alloc = Allocation(**meta["allocation"])
+    hp = head_problem_for(scenario, sm, alloc, meta["head"]["info"]["w_head_m_s2"])
+    bp = beam_problem_for(scenario, sm, alloc, meta["beam"]["info"]["f_bar_N"])
+    certs = {c.metadata["caller"]["axis"] + str(c.metadata["caller"]["segment"]): c
+             for c in bank.certificates}
+    return SetPair(
+        head=_stored_axis(directory, hp, meta["head"], certs),
+        beam=_stored_axis(directory, bp, meta["beam"], certs),
+        allocation=alloc,
+        bounds=CertifiedBounds(**meta["bounds"]),
+        consistency=Consistency(checks=meta["consistency"]),
+        key=key,
+        grid=sm.grid,
+    )
+
+
+def default_cache_dir() -> Path:
+    """Where set banks are cached: ``$MPC_GANTRY_CACHE`` or ``~/.cache/mpc-gantry/sets``."""
+    root = os.environ.get("MPC_GANTRY_CACHE")
+    return Path(root) if root else Path.home() / ".cache" / "mpc-gantry" / "sets"
+
+
+def get_pair(
+    scenario: SetScenario,
+    machine: Machine,
+    cache_dir: str | Path | None = None,
+    progress: Callable[[str], object] | None = None,
+    rebuild: bool = False,
+) -> tuple[SetPair, str]:
+    """The verified set pair of a scenario, from the cache when nothing changed.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    machine : Machine
+        The machine.
+    cache_dir : str or Path, optional
+        The cache root (default :func:`default_cache_dir`); one bank per scenario and design key.
+    progress : callable, optional
+        ``progress(message)`` for long steps of a computation.
+    rebuild : bool
+        Compute even when a valid cached bank exists.
+
+    Returns
+    -------
+    pair : SetPair
+        The verified pair.
+    origin : str
+        ``"cache"`` or ``"built"`` (and why a cached bank was refused, if it was).
+    """
+    cache = Path(cache_dir) if cache_dir else default_cache_dir()
+    key = design_key(scenario, machine)
+    d = cache / f"{scenario.name}-{key[:16]}"
+    note = ""
+    if d.exists() and not rebuild:
+        try:
+            return load_pair(d, scenario, machine), "cache"
+        except CacheError as exc:
+            note = f" (cached bank refused: {exc})"
+    pair = compute_pair(scenario, machine, progress=progress)
+    d.parent.mkdir(parents=True, exist_ok=True)
+    save_pair(pair, d, scenario, machine)
+    return pair, "built" + note

@@ -1,0 +1,463 @@
+"""Computing and verifying the set pair of a scenario, and checking that the two axes agree.
+
+:func:`compute_pair` computes the head set first (its largest speed bounds the known head force
+the beam sees), then the beam set shared by every segment model, runs the independent verifier of
+:mod:`invariant_sets.verify` on every model (the verifier is the arbiter: a model that fails it is
+added to the computation before recomputing), bounds the terms each axis charged to its margins
+from the other axis' computed set (:func:`check_consistency`, docs/theory.md §5) and returns the
+certified bounds of the budget (docs/theory.md §4). Nothing unverified is returned, except by the
+existence trials of the tolerance search (``verify_sets=False``), which never store a set.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from invariant_sets import (
+    LinearSystem,
+    Polytope,
+    RCIResult,
+    grow_rci,
+    max_rci,
+    rpi_inner,
+    verify_rci,
+)
+from mpc_gantry.errors import NotCertifiableError
+from mpc_gantry.machine.parameters import ControlParams, Machine
+from mpc_gantry.models.budget import Allocation, CertifiedBounds, allocate, certified_bounds
+from mpc_gantry.models.lti import MM_S, UM, SegmentGrid
+
+from .problems import (
+    AxisProblem,
+    SetScenario,
+    SetSettings,
+    beam_problem_for,
+    design_key,
+    head_disturbance_bound,
+    head_force_bound,
+    head_problem_for,
+    scenario_models,
+    tracking_gain,
+)
+
+__all__ = [
+    "AxisSet",
+    "Consistency",
+    "SetPair",
+    "check_consistency",
+    "compute_axis",
+    "compute_pair",
+    "set_extent",
+    "verify_axis",
+]
+
+#: Wall-time cap of the inside-out growth per axis [s].
+GROW_TIME_BUDGET_S = 120.0
+#: Scalings of the LQR input weight tried when the nominal witness gives no inner set.
+R_SCALES = (1.0, 10.0, 100.0, 1000.0, 0.1)
+
+
+@dataclass(frozen=True)
+class AxisSet:
+    """One axis' verified set ``C ∩ P`` with the problem it solves.
+
+    Attributes
+    ----------
+    problem : AxisProblem
+        The problem the set solves.
+    A, b : ndarray
+        Facets of ``P`` (scaled units, normalised rows).
+    algorithm : str
+        The algorithm that produced the set (``"rpi_inner"``, ``"grow_rci"``, ``"max_rci"``).
+    status : str
+        Its status (see :class:`invariant_sets.RCIResult`).
+    iterations : int
+        Iterations of the algorithm.
+    facets : tuple of int
+        Facet count after each iteration.
+    wall_time_s : float
+        Computation time [s].
+    verification : dict
+        The independent verifier's result (``passed``, ``worst_margin``, ``n_lps``...).
+    extents : dict
+        ``max |z_i|`` over ``C ∩ P`` per coordinate name (scaled units).
+    """
+
+    problem: AxisProblem
+    A: np.ndarray
+    b: np.ndarray
+    algorithm: str
+    status: str
+    iterations: int
+    facets: tuple[int, ...]
+    wall_time_s: float
+    verification: dict[str, Any]
+    extents: dict[str, float]
+
+    @property
+    def n_facets(self) -> int:
+        """Facets of ``P``."""
+        return int(self.b.size)
+
+    def contains(self, z: np.ndarray, tol: float = 1e-9) -> bool:
+        """Whether a reduced state lies in ``C ∩ P`` (scaled units).
+
+        ``tol`` is relative to ``max(1, |b_i|)`` row by row (unlike the absolute tolerance of
+        :meth:`invariant_sets.Polytope.contains`): the online checks compare logged states.
+        """
+        z = np.asarray(z, float)
+        A, b = self.A, self.b
+        ok = np.all(A @ z <= b + tol * np.maximum(1.0, np.abs(b)))
+        pc = self.problem
+        return bool(ok and np.all(pc.C_A @ z <= pc.C_b + tol * np.maximum(1.0, np.abs(pc.C_b))))
+
+
+def set_extent(
+    A: np.ndarray, b: np.ndarray, C_A: np.ndarray, C_b: np.ndarray, c: np.ndarray
+) -> float:
+    """``max |c' z|`` over ``{A z <= b} ∩ {C_A z <= C_b}``.
+
+    Raises
+    ------
+    NotCertifiableError
+        When the set is empty or unbounded along ``c``.
+    """
+    X = Polytope(np.vstack([A, C_A]), np.concatenate([b, C_b]))
+    h = X.support(np.vstack([c, -c]))
+    if not np.all(np.isfinite(h)):
+        raise NotCertifiableError(
+            f"extent LP failed: the set is {'unbounded' if np.any(h > 0) else 'empty'} along {c}"
+        )
+    return float(np.max(h))
+
+
+def verify_axis(problem: AxisProblem, A: np.ndarray, b: np.ndarray) -> dict[str, Any]:
+    """Run the independent verifier on every model of the axis (result as plain data)."""
+    out = verify_rci(
+        A, b, list(problem.systems), problem.C_A, problem.C_b, problem.S_A, problem.S_b
+    )
+    return out.to_dict() | {"wall_time_s": float(out.wall_time_s)}
+
+
+def _inner_seed(
+    problem: AxisProblem, active: list[int], S: Polytope, C: Polytope
+) -> RCIResult:
+    """The closed-loop invariant set of the LQR witness on the models ``active``.
+
+    The feedback is only a witness for the inner set: if the nominal LQR is too aggressive for
+    the input limits (or too soft for the disturbance), try softer and stiffer weightings; if one
+    gain for all models cannot hold them (a wide head range changes the coupling), give each
+    model its own gain and feedforward (the set stays one set, RCI for every model).
+    """
+    systems = [problem.systems[i] for i in active]
+    gd = problem.gain_design
+    if gd is None:
+        return rpi_inner(systems, S, C, K=problem.K, K_a=problem.K_a)
+    seed: RCIResult | None = None
+    for per_model in (False, True):
+        for scale in R_SCALES:
+            K: np.ndarray | list[np.ndarray]
+            K_a: np.ndarray | list[np.ndarray]
+            if per_model:
+                gains = [tracking_gain(problem.models[i], gd.vel_idx, gd.ref_idx, gd.Q,
+                                       gd.R * scale) for i in active]
+                K, K_a = [g[0] for g in gains], [g[1] for g in gains]
+            else:
+                K, K_a = tracking_gain(problem.models[gd.model_index], gd.vel_idx, gd.ref_idx,
+                                       gd.Q, gd.R * scale)
+            seed = rpi_inner(systems, S, C, K=K, K_a=K_a)
+            if seed.status == "converged":
+                seed.info["R_scale"] = scale
+                seed.info["per_model_gains"] = per_model
+                return seed
+    assert seed is not None  # R_SCALES is not empty
+    return seed
+
+
+def _compute_once(
+    problem: AxisProblem, active: list[int], S: Polytope, C: Polytope, algorithm: str,
+    grow_iterations: int,
+) -> RCIResult:
+    """One computation of the axis set on the models ``active`` (not yet verified)."""
+    systems: list[LinearSystem] = [problem.systems[i] for i in active]
+    seed = _inner_seed(problem, active, S, C)
+    res = seed
+    if seed.status != "converged" and algorithm != "max":
+        raise NotCertifiableError(
+            f"{problem.axis}-axis: no inner invariant set for these tolerances "
+            f"({seed.status}: {seed.message})"
+        )
+    if algorithm == "grow" and grow_iterations > 0:
+        grown = grow_rci(systems, S, seed, C=C, max_iter=grow_iterations,
+                         time_budget_s=GROW_TIME_BUDGET_S)
+        if grown.rci and grown.status in ("converged", "stopped"):
+            res = grown
+    elif algorithm == "max":
+        res = max_rci(systems, S, C=C)
+        if not res.rci:
+            raise NotCertifiableError(f"{problem.axis}-axis: maximal RCI iteration: {res.message}")
+    return res
+
+
+def compute_axis(
+    problem: AxisProblem, algorithm: str, grow_iterations: int, verify_set: bool = True
+) -> AxisSet:
+    """Compute and independently verify one axis' set.
+
+    Parameters
+    ----------
+    problem : AxisProblem
+        The axis problem.
+    algorithm : str
+        ``"rpi"``, ``"grow"`` (RPI seed, then inside-out growth) or ``"max"``.
+    grow_iterations : int
+        Growth iterations for ``"grow"``.
+    verify_set : bool
+        Run the verifier (False only for the existence trials of the tolerance search).
+
+    Raises
+    ------
+    NotCertifiableError
+        When no verified set results.
+    """
+    S = Polytope(problem.S_A, problem.S_b)
+    C = Polytope(problem.C_A, problem.C_b)
+    # Compute with a few models (the ends and the middle of the head range), verify with all:
+    # the verifier is the arbiter, and a model that fails it is added before recomputing.
+    n_mod = len(problem.systems)
+    active = sorted({0, n_mod // 2, n_mod - 1})
+    t0 = time.perf_counter()
+    rounds = 0
+    while True:
+        rounds += 1
+        res = _compute_once(problem, active, S, C, algorithm, grow_iterations)
+        P = res.P.minimal(C)
+        A, b = np.array(P.A), np.array(P.b)
+        if not verify_set:
+            # existence trials of the tolerance search only: nothing unverified is ever stored
+            ver: dict[str, Any] = {
+                "passed": True, "worst_margin": float("nan"), "message": "not verified",
+            }
+            break
+        ver = verify_axis(problem, A, b)
+        if ver["passed"] or len(active) == n_mod:
+            break
+        bad = ver.get("worst_model")
+        if bad is None or bad in active:
+            break
+        active = sorted(set(active) | {int(bad)})
+    wall = time.perf_counter() - t0
+    if not ver["passed"]:
+        raise NotCertifiableError(
+            f"{problem.axis}-axis set failed independent verification: {ver['message']} "
+            f"(worst margin {ver['worst_margin']})"
+        )
+    ver = ver | {"models_in_computation": active, "computation_rounds": rounds}
+    names = problem.models[0].state_names
+    extents = {
+        nm: set_extent(A, b, problem.C_A, problem.C_b, np.eye(len(names))[i])
+        for i, nm in enumerate(names)
+    }
+    return AxisSet(
+        problem=problem,
+        A=A,
+        b=b,
+        algorithm=res.algorithm,
+        status=res.status,
+        iterations=res.iterations,
+        facets=tuple(res.facets),
+        wall_time_s=wall,
+        verification=ver,
+        extents=extents,
+    )
+
+
+# ---- the pair ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Consistency:
+    """Whether each assumption one axis' set makes about the other holds, with the numbers.
+
+    Attributes
+    ----------
+    checks : dict
+        ``name -> {"assumed": x, "implied": y, "ok": bool, "unit": str}``.
+    """
+
+    checks: dict[str, dict[str, Any]]
+
+    @property
+    def ok(self) -> bool:
+        """All assumptions hold."""
+        return all(c["ok"] for c in self.checks.values())
+
+
+@dataclass(frozen=True)
+class SetPair:
+    """The verified head and beam sets of a scenario, and what they certify.
+
+    Attributes
+    ----------
+    head, beam : AxisSet
+        The verified sets of the head axis and of the beam axes.
+    allocation : Allocation
+        How the tolerances were split into set constraints.
+    bounds : CertifiedBounds
+        The error bounds the sets certify.
+    consistency : Consistency
+        The cross-checks between the axes.
+    key : str
+        Hash of everything that went into the computation (cache key).
+    grid : SegmentGrid
+        The head-position segments of the beam models.
+    """
+
+    head: AxisSet
+    beam: AxisSet
+    allocation: Allocation
+    bounds: CertifiedBounds
+    consistency: Consistency
+    key: str
+    grid: SegmentGrid
+
+
+def compute_pair(
+    scenario: SetScenario,
+    machine: Machine,
+    eps_x: float | None = None,
+    eps_y: float | None = None,
+    progress: Callable[[str], object] | None = None,
+    verify_sets: bool = True,
+) -> SetPair:
+    """Compute, verify and cross-check the head and beam sets of a scenario.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (any object with the fields of :class:`~mpc_gantry.sets.problems.SetScenario`).
+    machine : Machine
+        The machine.
+    eps_x, eps_y : float, optional
+        Override the scenario's tracking tolerances [m] (used by the tolerance search).
+    progress : callable, optional
+        ``progress(message)`` for long steps.
+    verify_sets : bool
+        Run the verifier (False only for the existence trials of the tolerance search; such a
+        pair must not be stored).
+
+    Raises
+    ------
+    NotCertifiableError
+        When a set does not exist for the tolerances, fails verification, or the axes'
+        assumptions about each other do not hold.
+    """
+    say = progress or (lambda msg: None)
+    st = scenario.sets
+    tol = scenario.tolerance
+    ex = tol.eps_x if eps_x is None else eps_x
+    ey = tol.eps_y if eps_y is None else eps_y
+    sm = scenario_models(scenario, machine)
+    cp, grid = sm.cp, sm.grid
+    alloc = allocate(ex, ey, st.theta_level, cp.d, cp.L, cp.encoder_m, sm.x_abs)
+    say("head-axis set")
+    head = compute_axis(head_problem_for(scenario, sm, alloc, head_disturbance_bound(cp, st)),
+                        st.algorithm, st.grow_iterations, verify_sets)
+    f_bar = head_force_bound(cp, head.extents["x_dot_m"] * MM_S)
+    say(f"beam-axes set ({grid.count} segment models)")
+    beam = compute_axis(beam_problem_for(scenario, sm, alloc, f_bar), st.algorithm,
+                        st.grow_iterations, verify_sets)
+    consistency = check_consistency(cp, grid, head, beam, st)
+    if not consistency.ok:
+        bad = [k for k, c in consistency.checks.items() if not c["ok"]]
+        raise NotCertifiableError(
+            "the axes' sets make assumptions about each other that do not hold: " + ", ".join(bad)
+        )
+    bounds = certified_bounds(
+        e_head_max=head.extents["e_x"] * UM,
+        theta_set_max=beam.extents["theta"] * UM,
+        ey_set_max=_ey_extent(beam, grid) * UM,
+        d=cp.d,
+        L=cp.L,
+        q=cp.encoder_m,
+        x_abs_max=sm.x_abs,
+    )
+    return SetPair(
+        head=head,
+        beam=beam,
+        allocation=alloc,
+        bounds=bounds,
+        consistency=consistency,
+        key=design_key(scenario, machine),
+        grid=grid,
+    )
+
+
+def _ey_extent(beam: AxisSet, grid: SegmentGrid) -> float:
+    """``max |z0 - x theta|`` over the beam set at both ends of the head range (scaled)."""
+    ey_max = 0.0
+    for x in (grid.lo, grid.hi):
+        c = np.zeros(5)
+        c[0], c[1] = 1.0, -x
+        ey_max = max(ey_max, set_extent(beam.A, beam.b, beam.problem.C_A, beam.problem.C_b, c))
+    return ey_max
+
+
+def check_consistency(
+    cp: ControlParams, grid: SegmentGrid, head: AxisSet, beam: AxisSet, st: SetSettings
+) -> Consistency:
+    """Bound the terms each axis charged to its margins from the other axis' computed set.
+
+    Head margin covers ``|x_m| theta_dot^2 + |y_ddot_N| |sin theta|``; the beam margin covers the
+    segment mismatch ``Me |x_m - x_bar_m| (|theta_ddot|, |y_ddot_N|)``, the Coriolis terms
+    ``2 Me |x_dot_m theta_dot| (1 + |x_m|)``, ``Me d theta_dot^2``, ``Me |sin theta| |x_ddot_m|``
+    and the variation of the held head force ``bx |x_ddot_m| Ts`` (times ``d`` on the torque).
+
+    Parameters
+    ----------
+    cp : ControlParams
+        Machine parameters.
+    grid : SegmentGrid
+        Head-position segments.
+    head, beam : AxisSet
+        The computed sets.
+    st : SetSettings
+        The scenario's set settings (contract and margins).
+    """
+    x_abs = max(abs(grid.lo), abs(grid.hi))
+    half_seg = 0.5 * (grid.hi - grid.lo) / grid.count
+    th = beam.extents["theta"] * UM
+    thd = beam.extents["theta_dot"] * MM_S
+    xd = head.extents["x_dot_m"] * MM_S
+    ydd = (2 * cp.ky * cp.iy_max + (cp.by1 + cp.by2) * 1.0) / cp.Mt  # drive authority bound
+    xdd = (cp.kx * cp.ix_max + cp.bx * xd) / cp.Me + st.w_contract
+    thdd = st.w_contract / cp.d
+    head_terms = x_abs * thd**2 + ydd * abs(math.sin(th))
+    f1 = cp.Me * half_seg * thdd + 2 * cp.Me * xd * thd + cp.Me * cp.d * thd**2 + cp.Me * th * xdd
+    f2 = (
+        cp.Me * half_seg * ydd
+        + 2 * cp.Me * xd * thd * x_abs
+        + cp.Me * (2 * x_abs * half_seg) * thdd
+        + cp.d * cp.bx * xdd * head.problem.models[0].Ts
+    )
+    checks = {
+        "head margin >= nonlinear terms": {
+            "assumed": st.head_margin, "implied": head_terms, "unit": "m/s^2",
+            "ok": head_terms <= st.head_margin,
+        },
+        "beam margin F_d1 >= nonlinear terms": {
+            "assumed": st.beam_margin[0], "implied": f1, "unit": "N",
+            "ok": f1 <= st.beam_margin[0],
+        },
+        "beam margin F_d2 >= nonlinear terms": {
+            "assumed": st.beam_margin[1], "implied": f2, "unit": "N m",
+            "ok": f2 <= st.beam_margin[1],
+        },
+    }
+    return Consistency(checks=checks)

@@ -1,0 +1,610 @@
+"""The per-axis set problems of a scenario, assembled from the models and the error budget.
+
+What each problem holds: the axis models as :class:`invariant_sets.LinearSystem` (input limits,
+the exact residual set ``W``, the known-input box and, for the beam, the mixed rows of the
+contract), the state constraints ``S`` from the tolerance allocation, the reference domain ``C``
+(not made robust, docs/theory.md §3) and the LQR witness for the inner set. Coordinates are the
+scaled ones of :mod:`mpc_gantry.models.lti` (µm, µrad, mm/s).
+
+The contract between the axes (docs/theory.md §5)
+-------------------------------------------------
+The head axis is disturbed mostly by the beam's rotation (``F_dx ~ -d theta_ddot``), the beam by
+the head's reaction (which is *known* here, see :mod:`mpc_gantry.models.lti`). The coupling is
+made an explicit contract: the beam set and the beam MPC enforce ``|d theta_ddot| <= w_contract``
+as a mixed state-input constraint (at both ends of the sample, with a margin for what the unknown
+beam disturbance adds), and the head set is computed for ``|F_dx| <= w_contract + head_margin +
+Coulomb``. The beam's known-input box for the head force ``f_x`` is bounded by the head input
+limit and the largest head speed of the *computed* head set; the nonlinear terms charged to the
+margins are bounded from the computed sets afterwards
+(:func:`mpc_gantry.sets.compute.check_consistency`).
+
+The scenario is described by protocols (:class:`SetScenario`): the set layer sits below the
+workflows that load scenario files, and needs only these fields of one.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Sequence
+from dataclasses import Field, asdict, dataclass, field
+from typing import Any, ClassVar, Protocol
+
+import numpy as np
+
+from invariant_sets import LinearSystem, Polytope, lqr_gain
+from mpc_gantry import __version__
+from mpc_gantry.errors import NotCertifiableError
+from mpc_gantry.machine.parameters import ControlParams, Machine
+from mpc_gantry.models.budget import Allocation
+from mpc_gantry.models.disturbance import ResidualSet, residual_set
+from mpc_gantry.models.lti import MM_S, UM, AxisModel, SegmentGrid, SwitchedBank
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "AxisProblem",
+    "FeedLimits",
+    "GainDesign",
+    "ScenarioModels",
+    "SetScenario",
+    "SetSettings",
+    "Tolerances",
+    "beam_problem",
+    "beam_problem_for",
+    "design_inputs",
+    "design_key",
+    "head_disturbance_bound",
+    "head_force_bound",
+    "head_problem",
+    "head_problem_for",
+    "scenario_models",
+    "theta_ddot_rows",
+    "tracking_gain",
+]
+
+#: Version of what goes into the design key (bump when the set problem changes meaning).
+SCHEMA_VERSION = 1
+
+
+# ---- what the set layer needs of a scenario ------------------------------------------------
+
+
+class _Dataclass(Protocol):
+    __dataclass_fields__: ClassVar[dict[str, Field[Any]]]
+
+
+class FeedLimits(_Dataclass, Protocol):
+    """Reference limits per axis ``(x, y)``: speed [m/s] and acceleration [m/s^2]."""
+
+    @property
+    def v_max(self) -> tuple[float, float]: ...
+
+    @property
+    def a_max(self) -> tuple[float, float]: ...
+
+
+class Tolerances(_Dataclass, Protocol):
+    """Tracking tolerances of the head and beam axes [m]."""
+
+    @property
+    def eps_x(self) -> float: ...
+
+    @property
+    def eps_y(self) -> float: ...
+
+
+class SetSettings(_Dataclass, Protocol):
+    """The ``[sets]`` table of a scenario (see ``docs/certification.md``)."""
+
+    @property
+    def seg_lo(self) -> float: ...
+
+    @property
+    def seg_hi(self) -> float: ...
+
+    @property
+    def seg_count(self) -> int: ...
+
+    @property
+    def theta_level(self) -> float: ...
+
+    @property
+    def w_contract(self) -> float: ...
+
+    @property
+    def head_margin(self) -> float: ...
+
+    @property
+    def beam_margin(self) -> tuple[float, float]: ...
+
+    @property
+    def algorithm(self) -> str: ...
+
+    @property
+    def grow_iterations(self) -> int: ...
+
+
+class SetScenario(Protocol):
+    """The fields of a scenario the set computation depends on."""
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def Ts(self) -> float: ...
+
+    @property
+    def feed(self) -> FeedLimits: ...
+
+    @property
+    def tolerance(self) -> Tolerances: ...
+
+    @property
+    def sets(self) -> SetSettings: ...
+
+
+def design_inputs(scenario: SetScenario, machine: Machine) -> dict[str, Any]:
+    """Everything the set computation depends on, as plain data (for the cache key).
+
+    Parameters
+    ----------
+    scenario : SetScenario
+        The scenario (its sampling period, feed limits, tolerances and set settings count).
+    machine : Machine
+        The machine (its lumped control parameters count).
+    """
+    cp = machine.control_params()
+    return {
+        "schema": SCHEMA_VERSION,
+        "toolbox": __version__,
+        "machine": asdict(cp),
+        "Ts": scenario.Ts,
+        "feed": asdict(scenario.feed),
+        "tolerance": asdict(scenario.tolerance),
+        "sets": asdict(scenario.sets),
+    }
+
+
+def design_key(scenario: SetScenario, machine: Machine) -> str:
+    """SHA-256 of :func:`design_inputs` (hex).
+
+    Parameters
+    ----------
+    scenario : SetScenario
+        The scenario.
+    machine : Machine
+        The machine.
+    """
+    blob = json.dumps(design_inputs(scenario, machine), sort_keys=True, default=float).encode()
+    return hashlib.sha256(blob).hexdigest()
+
+
+# ---- the problems ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class GainDesign:
+    """How the inner-set witness is designed (see :func:`tracking_gain`).
+
+    Attributes
+    ----------
+    model_index : int
+        The model the common gain is designed on.
+    vel_idx, ref_idx : int
+        Plant velocity and reference velocity coordinates.
+    Q, R : ndarray
+        LQR weights (scaled units; ``R`` is scaled up and down when the nominal gain fails).
+    """
+
+    model_index: int
+    vel_idx: int
+    ref_idx: int
+    Q: np.ndarray
+    R: np.ndarray
+
+
+@dataclass(frozen=True)
+class AxisProblem:
+    """Everything that defines one axis' set computation (scaled units).
+
+    Attributes
+    ----------
+    axis : str
+        ``"x"`` or ``"y"``.
+    models : tuple of AxisModel
+        One per segment (head: one).
+    systems : tuple of invariant_sets.LinearSystem
+        The same, as generic systems with ``U``, ``W``, the known-input box and mixed rows.
+    residuals : tuple of ResidualSet
+        The residual set of each model.
+    S_A, S_b : ndarray
+        State constraints the set must certify.
+    C_A, C_b : ndarray
+        Reference domain (not made robust).
+    K, K_a : ndarray
+        Linear feedback and known-input feedforward for the inner (RPI) set.
+    info : dict
+        Assumptions, for the report.
+    gain_design : GainDesign or None
+        How to redesign the witness when ``K`` does not give an inner set (None: use ``K``).
+    """
+
+    axis: str
+    models: tuple[AxisModel, ...]
+    systems: tuple[LinearSystem, ...]
+    residuals: tuple[ResidualSet, ...]
+    S_A: np.ndarray
+    S_b: np.ndarray
+    C_A: np.ndarray
+    C_b: np.ndarray
+    K: np.ndarray
+    K_a: np.ndarray
+    info: dict[str, Any] = field(default_factory=dict)
+    gain_design: GainDesign | None = None
+
+
+def _box_rows(idx: list[int], half: list[float], n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows ``|z_i| <= half_i`` for the coordinates ``idx`` of ``R^n``."""
+    A, b = [], []
+    for i, h in zip(idx, half, strict=True):
+        e = np.zeros(n)
+        e[i] = 1.0
+        A += [e, -e]
+        b += [h, h]
+    return np.array(A), np.array(b)
+
+
+def tracking_gain(
+    model: AxisModel, vel_idx: int, ref_idx: int, Q: np.ndarray, R: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """LQR feedback on the tracking error plus exact-as-possible feedforward.
+
+    The reference velocity ``v^d`` is an uncontrollable unit mode of the reduced model, so the LQR
+    is designed in coordinates where the plant velocity ``vel_idx`` is replaced by its difference to
+    ``v^d`` (index ``ref_idx``); the gains on ``v^d`` and on the known inputs are the least-squares
+    cancellations of their one-step effect on the controllable coordinates.
+
+    Parameters
+    ----------
+    model : AxisModel
+        The axis model (scaled units).
+    vel_idx, ref_idx : int
+        Plant velocity and reference velocity coordinates of ``z``.
+    Q, R : ndarray
+        LQR weights on the controllable coordinates and on the inputs.
+
+    Returns
+    -------
+    K : ndarray, shape (m, n)
+        ``u = K z + K_a a``.
+    K_a : ndarray, shape (m, p)
+    """
+    n = model.n
+    T = np.eye(n)
+    T[vel_idx, ref_idx] = -1.0  # zeta = T z
+    Ti = np.linalg.inv(T)
+    Fz = T @ model.F @ Ti
+    Gz = T @ model.G
+    Ez = T @ model.E_a
+    keep = [i for i in range(n) if i != ref_idx]
+    A_c = Fz[np.ix_(keep, keep)]
+    B_c = Gz[keep]
+    K_c = lqr_gain(A_c, B_c, Q, R)
+    # effect of v^d on the controllable coordinates, cancelled in least squares
+    col_v = Fz[keep, ref_idx]
+    k_v = -np.linalg.lstsq(B_c, col_v, rcond=None)[0]
+    K_a = -np.linalg.lstsq(B_c, Ez[keep], rcond=None)[0]
+    Kz = np.zeros((model.m, n))
+    Kz[:, keep] = K_c
+    Kz[:, ref_idx] = k_v
+    K = Kz @ T
+    return K, K_a
+
+
+def head_problem(
+    cp: ControlParams, model: AxisModel, alloc: Allocation, v_max: float, a_max: float,
+    w_head: float,
+) -> AxisProblem:
+    """The head-axis set problem.
+
+    Parameters
+    ----------
+    cp : ControlParams
+        Machine parameters.
+    model : AxisModel
+        Head model.
+    alloc : Allocation
+        Set constraints from the budget.
+    v_max, a_max : float
+        Reference limits of the head axis [m/s], [m/s^2].
+    w_head : float
+        Bound on the continuous head disturbance ``|F_dx|`` [m/s^2].
+    """
+    q_um = cp.encoder_m / UM
+    res = residual_set(model, np.array([w_head]), extra=np.array([q_um, 0.0]))
+    U_A = np.array([[1.0], [-1.0]])
+    U_b = np.array([cp.ix_max, cp.ix_max])
+    sys = LinearSystem(
+        F=model.F,
+        G=model.G,
+        E_a=model.E_a,
+        a_max=np.array([a_max]),
+        E_w=model.E_w,
+        W_A=res.W_A,
+        W_b=res.W_b,
+        U_A=U_A,
+        U_b=U_b,
+    )
+    v_cap = (v_max + 0.5) / MM_S
+    S_A, S_b = _box_rows([0, 1], [alloc.eps_x_set / UM, v_cap], 3)
+    C_A, C_b = _box_rows([2], [v_max / MM_S], 3)
+    # Weights relative to the input limit (Bryson's rule), so that amperes and newtons machines
+    # get the same closed-loop speed: 1 um of error weighs like 1/10 of the input range.
+    r = (10.0 / cp.ix_max) ** 2
+    Q, R = np.diag([1.0, 1e-2]), np.array([[r]])
+    K, K_a = tracking_gain(model, 1, 2, Q, R)
+    return AxisProblem(
+        axis="x",
+        models=(model,),
+        systems=(sys,),
+        residuals=(res,),
+        S_A=S_A,
+        S_b=S_b,
+        C_A=C_A,
+        C_b=C_b,
+        K=K,
+        K_a=K_a,
+        info={"w_head_m_s2": w_head, "a_max": a_max, "v_max": v_max},
+        gain_design=GainDesign(0, 1, 2, Q, R),
+    )
+
+
+def theta_ddot_rows(model: AxisModel, d: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``d * theta_ddot`` at the start and at the end of the sample (nominal, no disturbance), as
+    affine functions of ``(z, u, a)`` in scaled units; result in [m/s^2].
+
+    Parameters
+    ----------
+    model : AxisModel
+        A beam model.
+    d : float
+        Head offset from the beam centre line [m].
+
+    Returns
+    -------
+    Yz, Yu, Ya : ndarray, shape (2, 5), (2, 2), (2, 2)
+    """
+    s = model.plant_scale
+    row = model.Ac[3] * s  # theta_ddot per scaled plant coordinate
+    bu = model.Bc[3]
+    bf = model.Bc_known[3, 0]
+    # plant xi (y, ydot, th, thdot) from z (e, th, ydot, thdot, v): y does not matter (zero column)
+    Pz = np.zeros((4, 5))
+    Pz[1, 2] = 1.0
+    Pz[2, 1] = 1.0
+    Pz[3, 3] = 1.0
+    Yz0 = row @ Pz
+    Yu0 = bu
+    Ya0 = np.array([0.0, bf])
+    # end of sample: xi(T) = Ad xi + Bd u + Bk f (scaled)
+    YzT = row @ model.Ad @ Pz
+    YuT = row @ model.Bd + bu
+    YaT = np.array([0.0, row @ model.Bd_known[:, 0] + bf])
+    return d * np.vstack([Yz0, YzT]), d * np.vstack([Yu0, YuT]), d * np.vstack([Ya0, YaT])
+
+
+def _theta_ddot_w_margin(model: AxisModel, res: ResidualSet, w_box: np.ndarray, d: float) -> float:
+    """Largest ``d |theta_ddot|`` that the unknown beam disturbance adds at the end of a sample."""
+    s = model.plant_scale
+    row = model.Ac[3] * s
+    direct = float(np.abs(model.Bc_w[3]) @ w_box)
+    # the residual set is bounded and non-empty (residual_set builds it so): finite support
+    h = Polytope(res.W_A, res.W_b).support(np.vstack([row, -row]))
+    via_state = max(0.0, float(np.max(h)))
+    return d * (direct + via_state)
+
+
+def _beam_w_box(cp: ControlParams, beam_margin: tuple[float, float]) -> np.ndarray:
+    """Unknown generalised forces on the beam ``(F_d1 [N], F_d2 [N m])``, Coulomb included."""
+    return np.array(
+        [
+            beam_margin[0] + cp.coulomb_y1 + cp.coulomb_y2,
+            beam_margin[1] + cp.L * (cp.coulomb_y1 + cp.coulomb_y2),
+        ]
+    )
+
+
+def _beam_systems(
+    cp: ControlParams, bank: SwitchedBank, a_max: float, f_bar: float,
+    residuals: Sequence[ResidualSet], lim: float,
+) -> list[LinearSystem]:
+    """One system per segment model, with the contract ``|d theta_ddot| <= lim`` as mixed rows."""
+    U_A = np.vstack([np.eye(2), -np.eye(2)])
+    U_b = np.full(4, cp.iy_max)
+    systems = []
+    for mdl, res in zip(bank.beams, residuals, strict=True):
+        Yz, Yu, Ya = theta_ddot_rows(mdl, cp.d)
+        systems.append(
+            LinearSystem(
+                F=mdl.F,
+                G=mdl.G,
+                E_a=mdl.E_a,
+                a_max=np.array([a_max, f_bar]),
+                E_w=mdl.E_w,
+                W_A=res.W_A,
+                W_b=res.W_b,
+                U_A=U_A,
+                U_b=U_b,
+                Y_z=np.vstack([Yz, -Yz]),
+                Y_u=np.vstack([Yu, -Yu]),
+                Y_a=np.vstack([Ya, -Ya]),
+                Y_b=np.full(4, lim),
+            )
+        )
+    return systems
+
+
+def _beam_state_constraints(
+    grid: SegmentGrid, alloc: Allocation, v_max: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """``|z0 - x theta| <= ey`` at both ends of the head range, and the theta, speed and
+    angular-rate boxes (scaled units; x [m] * theta [urad] = um)."""
+    ey = alloc.eps_y_set / UM
+    rows, rhs = [], []
+    for x in (grid.lo, grid.hi):
+        r = np.zeros(5)
+        r[0] = 1.0
+        r[1] = -x
+        rows += [r, -r]
+        rhs += [ey, ey]
+    Sb_A, Sb_b = _box_rows([1, 2, 3], [alloc.theta_level / UM, (v_max + 0.5) / MM_S, 200.0], 5)
+    return np.vstack([np.array(rows), Sb_A]), np.concatenate([rhs, Sb_b])
+
+
+def beam_problem(
+    cp: ControlParams,
+    bank: SwitchedBank,
+    alloc: Allocation,
+    v_max: float,
+    a_max: float,
+    f_bar: float,
+    w_contract: float,
+    beam_margin: tuple[float, float],
+) -> AxisProblem:
+    """The beam-axes set problem, one model per segment sharing one set.
+
+    Parameters
+    ----------
+    cp : ControlParams
+        Machine parameters.
+    bank : SwitchedBank
+        Head model and one beam model per segment.
+    alloc : Allocation
+        Set constraints from the budget.
+    v_max, a_max : float
+        Reference limits of the beam axis [m/s], [m/s^2].
+    f_bar : float
+        Bound on the known head force ``|f_x|`` [N].
+    w_contract : float
+        The promise ``|d theta_ddot| <= w_contract`` [m/s^2].
+    beam_margin : (float, float)
+        Unknown generalised forces ``(F_d1 [N], F_d2 [N m])`` before Coulomb friction.
+
+    Raises
+    ------
+    NotCertifiableError
+        When the unknown beam disturbance alone breaks the contract.
+    """
+    w_box = _beam_w_box(cp, beam_margin)
+    q_um = cp.encoder_m / UM
+    extra = np.array([q_um, 0.0, q_um / cp.L / 1.0, 0.0])  # theta from two encoders: q/L [urad]
+    residuals = []
+    w_marg = 0.0
+    for mdl in bank.beams:
+        res = residual_set(mdl, w_box, extra=extra)
+        w_marg = max(w_marg, _theta_ddot_w_margin(mdl, res, w_box, cp.d))
+        residuals.append(res)
+    lim = w_contract - w_marg
+    if lim <= 0:
+        raise NotCertifiableError(
+            f"the beam disturbance alone moves d*theta_ddot by {w_marg:.3g} m/s^2, more than "
+            f"the contract w_contract = {w_contract:.3g} m/s^2"
+        )
+    systems = _beam_systems(cp, bank, a_max, f_bar, residuals, lim)
+    S_A, S_b = _beam_state_constraints(bank.grid, alloc, v_max)
+    C_A, C_b = _box_rows([4], [v_max / MM_S], 5)
+    centre = len(bank.beams) // 2
+    r = (10.0 / cp.iy_max) ** 2
+    Q, R = np.diag([1.0, 1.0, 1e-2, 1e-2]), np.eye(2) * r
+    K, K_a = tracking_gain(bank.beams[centre], 2, 4, Q, R)
+    return AxisProblem(
+        axis="y",
+        models=tuple(bank.beams),
+        systems=tuple(systems),
+        residuals=tuple(residuals),
+        S_A=S_A,
+        S_b=S_b,
+        C_A=C_A,
+        C_b=C_b,
+        K=K,
+        K_a=K_a,
+        gain_design=GainDesign(centre, 2, 4, Q, R),
+        info={
+            "w_box_N_Nm": w_box.tolist(),
+            "f_bar_N": f_bar,
+            "a_max": a_max,
+            "v_max": v_max,
+            "theta_ddot_limit_m_s2": lim,
+            "theta_ddot_w_margin_m_s2": w_marg,
+        },
+    )
+
+
+# ---- the problems of a scenario --------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ScenarioModels:
+    """The machine parameters, segment grid and switched model bank of a scenario.
+
+    Attributes
+    ----------
+    cp : ControlParams
+        Lumped machine parameters.
+    grid : SegmentGrid
+        Head-position segments.
+    bank : SwitchedBank
+        Head model and one beam model per segment.
+    """
+
+    cp: ControlParams
+    grid: SegmentGrid
+    bank: SwitchedBank
+
+    @property
+    def x_abs(self) -> float:
+        """Largest ``|x_m|`` of the head range [m]."""
+        return max(abs(self.grid.lo), abs(self.grid.hi))
+
+
+def scenario_models(scenario: SetScenario, machine: Machine) -> ScenarioModels:
+    """Build the models both the computation and the bank loader start from.
+
+    Parameters
+    ----------
+    scenario : SetScenario
+        The scenario (sampling period and segment settings).
+    machine : Machine
+        The machine.
+    """
+    cp = machine.control_params()
+    st = scenario.sets
+    grid = SegmentGrid(st.seg_lo, st.seg_hi, st.seg_count)
+    return ScenarioModels(cp=cp, grid=grid, bank=SwitchedBank.build(cp, scenario.Ts, grid))
+
+
+def head_disturbance_bound(cp: ControlParams, st: SetSettings) -> float:
+    """``|F_dx|`` the head set is computed for: contract + margin + Coulomb [m/s^2]."""
+    return st.w_contract + st.head_margin + cp.coulomb_x / cp.Me
+
+
+def head_force_bound(cp: ControlParams, v_head_max: float) -> float:
+    """Bound on the known head force ``|f_x|`` [N] for head speeds up to ``v_head_max`` [m/s]."""
+    return cp.kx * cp.ix_max + cp.bx * v_head_max
+
+
+def head_problem_for(
+    scenario: SetScenario, sm: ScenarioModels, alloc: Allocation, w_head: float
+) -> AxisProblem:
+    """:func:`head_problem` with the scenario's head-axis reference limits."""
+    return head_problem(sm.cp, sm.bank.head, alloc, scenario.feed.v_max[0],
+                        scenario.feed.a_max[0], w_head)
+
+
+def beam_problem_for(
+    scenario: SetScenario, sm: ScenarioModels, alloc: Allocation, f_bar: float
+) -> AxisProblem:
+    """:func:`beam_problem` with the scenario's beam-axis limits, contract and margins."""
+    st = scenario.sets
+    return beam_problem(sm.cp, sm.bank, alloc, scenario.feed.v_max[1], scenario.feed.a_max[1],
+                        f_bar, st.w_contract, st.beam_margin)
