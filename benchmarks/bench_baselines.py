@@ -29,7 +29,7 @@ import numpy as np
 from mpc_gantry.control import baselines as B
 from mpc_gantry.machine.parameters import load_machine
 from mpc_gantry.motion.reference import time_parameterise
-from mpc_gantry.workflows.certification import build_limits, build_path, build_plant
+from mpc_gantry.workflows.runs import build_limits, build_path, build_plant
 from mpc_gantry.workflows.scenario import load_scenario
 from mpc_gantry.workflows.simulation import simulate
 

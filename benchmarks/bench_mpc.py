@@ -3,13 +3,15 @@
 Not a test: prints a table and writes ``benchmarks/results/bench_mpc.json``.
 
 What runs: the head (3 states, 1 input) and beam (5 states, 2 inputs, 3 models switched by the
-head position) stand-in axes of ``tests/test_mpc.py`` (real structure, verified sets) in closed
-loop along a circle-like reference (a_x = -a_max cos, a_y = -a_max sin, 0.5 m/s, 5 m/s^2) under
-random disturbances in W. At every step the same state and preview are handed to
+head position) stand-in axes of :mod:`mpc_gantry.testing.standins` (real structure, verified sets)
+in closed loop along a circle-like reference (a_x = -a_max cos, a_y = -a_max sin, 0.5 m/s,
+5 m/s^2) under random disturbances in W. At every step the same state and preview are handed to
 
-* OSQP direct (:class:`mpc_gantry.control.mpc.AxisMPC`, the controller actually applied; warm-started),
+* OSQP direct (:class:`mpc_gantry.control.mpc.AxisMPC`, the controller actually applied;
+  warm-started),
 * the same QP in cvxpy solved by OSQP (warm start on) and by Clarabel,
-* the same matrices solved by Clarabel directly (:class:`mpc_gantry.control.mpc.ClarabelQP`),
+* the same matrices solved by Clarabel directly
+  (:class:`mpc_gantry.control.qp_comparison.ClarabelQP`),
 
 and the OSQP configuration sweep (horizon N, which later rows are carried, warm-start mode, the
 two segment-switching strategies) is run on the same sequences. Times are wall-clock
@@ -31,28 +33,20 @@ import argparse
 import json
 import os
 import platform
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+from mpc_gantry.control.geometry import clip_polygon
+from mpc_gantry.control.mpc import AxisMPC, PredictionModel
+from mpc_gantry.control.qp_comparison import ClarabelQP, CvxpyAxisQP
+from mpc_gantry.control.safety import MixedConstraints
+from mpc_gantry.control.settings import MPCSettings, OSQPSettings
+from mpc_gantry.fileio import write_atomic
+from mpc_gantry.testing.standins import TS, Problem, beam_standin, head_standin
+
 ROOT = Path(__file__).resolve().parents[1]
-import invariant_sets  # noqa: E402, F401  (imported first: tests/invariant_sets/ must not shadow it)
-
-sys.path.append(str(ROOT / "tests"))  # the stand-in axes live with the tests
-
-from test_mpc import TS, Problem, beam_standin, head_standin  # noqa: E402
-
-from mpc_gantry.control.mpc import (  # noqa: E402
-    AxisModel,
-    AxisMPC,
-    ClarabelQP,
-    CvxpyAxisQP,
-    MPCSettings,
-    OSQPSettings,
-)
-from mpc_gantry.control.safety import MixedConstraints  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
 XM_SEGMENTS = (-0.05, 0.0, 0.05)  # beam models [m]; the head position picks one
@@ -177,8 +171,6 @@ def bench_others(mpc: AxisMPC, seq_axis, every: int) -> dict:
 
 
 def atomic_write_json(path: Path, data: dict) -> None:
-    from mpc_gantry.fileio import write_atomic
-
     write_atomic(path, json.dumps(data, indent=2))
 
 
@@ -194,12 +186,10 @@ class CondensedDAQP:
         if st.later_rows != "none" or mpc.Rd is not None or mpc._U_box is None:
             raise ValueError("CondensedDAQP: needs later_rows='none', Rd=None and a box U")
         self.daqp = daqp
-        seg = mpc._segs[segment]
+        seg = mpc.segment(segment)
         n, m, p, N = mpc.n, mpc.m, mpc.p, mpc.N
-        F = np.asarray(seg.model.F, float)
-        G = np.asarray(seg.model.G, float).reshape(n, m)
-        Ea = np.asarray(seg.model.E_a, float).reshape(n, p)
-        Hq = seg.model.H.T @ mpc.Q @ seg.model.H
+        F, G, Ea = seg.F, seg.G, seg.E_a
+        Hq = seg.H.T @ mpc.Q @ seg.H
         Fp = [np.linalg.matrix_power(F, i) for i in range(N + 1)]
         Sx = np.vstack([Fp[i] for i in range(1, N + 1)])
         Su = np.zeros((N * n, N * m))
@@ -265,14 +255,12 @@ def bench_daqp(mpc: AxisMPC, seq_axis, ref: ClarabelQP | None) -> dict | None:
 
 
 # ---------------------------------------------------------------------------------------------
-# A stored certificate bank (DESIGN section 11): the real sets of a shipped scenario
+# A stored certificate bank (docs/theory.md §9): the real sets of a shipped scenario
 # ---------------------------------------------------------------------------------------------
 
 
 def load_bank(directory: Path) -> dict:
     """Head and beam certificates of a bank written by ``mpc-gantry sets build``."""
-    from mpc_gantry.control.safety import clip_polygon
-
     man = json.loads((directory / "manifest.json").read_text())
     axes: dict[str, list] = {"x": [], "y": []}
     for entry in man["sets"]:
@@ -301,7 +289,7 @@ def load_bank(directory: Path) -> dict:
 
 def bank_axis_mpc(certs: list, N: int, Q: float, R: float) -> AxisMPC:
     models = [
-        AxisModel(F=c["F"], G=c["G"], E_a=c["E_a"], E_w=c["E_w"], W_A=c["W_A"], W_b=c["W_b"],
+        PredictionModel(F=c["F"], G=c["G"], E_a=c["E_a"], E_w=c["E_w"], W_A=c["W_A"], W_b=c["W_b"],
                   H=np.eye(1, c["F"].shape[0]))
         for c in certs
     ]  # fmt: skip
@@ -422,7 +410,7 @@ def run_bank(directory: Path, steps: int, seed: int, table: list, results: dict)
 
 
 def _rebuild(mpc: AxisMPC, certs: list, st: MPCSettings) -> AxisMPC:
-    models = [s.model for s in mpc._segs]
+    models = list(mpc.models)
     c0 = certs[0]
     Y = None
     if c0["Y_b"].size:
@@ -492,7 +480,7 @@ def main(argv: list[str] | None = None) -> int:
     beam = Problem(beam_standin(0.0))
     mods = [beam_standin(x) for x in XM_SEGMENTS]
     beam_models = [
-        AxisModel(F=m["F"], G=m["G"], E_a=m["E_a"], E_w=m["E_w"], W_A=m["W_A"], W_b=m["W_b"],
+        PredictionModel(F=m["F"], G=m["G"], E_a=m["E_a"], E_w=m["E_w"], W_A=m["W_A"], W_b=m["W_b"],
                   H=m["H"])
         for m in mods
     ]  # fmt: skip

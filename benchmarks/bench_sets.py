@@ -15,18 +15,12 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests" / "invariant_sets"))
-
-from standin_models import beam_axis, head_axis  # noqa: E402
-
-from invariant_sets import (  # noqa: E402
+from invariant_sets import (
     Polytope,
     grow_rci,
     lqr_gain,
@@ -34,8 +28,11 @@ from invariant_sets import (  # noqa: E402
     rpi_inner,
     verify_rci,
 )
-from invariant_sets.polytope import DeadlineExceeded  # noqa: E402
-from invariant_sets.tolerances import CERT_MARGIN, REDUNDANCY_TOL  # noqa: E402
+from invariant_sets.polytope import DeadlineExceeded
+from invariant_sets.tolerances import CERT_MARGIN, REDUNDANCY_TOL
+from mpc_gantry.testing.standins import beam_axis, head_axis
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _problems():

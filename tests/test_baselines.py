@@ -27,7 +27,7 @@ from mpc_gantry.errors import InputError
 from mpc_gantry.machine.parameters import load_machine
 from mpc_gantry.machine.plant import GantryPlant, PlantOptions
 from mpc_gantry.motion.reference import time_parameterise
-from mpc_gantry.workflows.certification import (
+from mpc_gantry.workflows.runs import (
     build_limits,
     build_path,
     build_plant,

@@ -1,247 +1,29 @@
 """The per-axis bounded-error MPC (mpc_gantry.control.mpc) on stand-in gantry axes.
 
-Stand-ins with the real structure at Ts = 1 ms in scaled units (um, mm/s, A):
-
-* head axis: x'' = -(b/M) x' + (k/M) i + w, M = 35 kg, b = 60 N s/m, k = 60 N/A, |i| <= 10 A,
-  |w| <= 2 m/s^2, z = (x_ref - x [um], x' [mm/s], v_ref [mm/s]), a = reference acceleration
-  (|a| <= 5 m/s^2), Euler reference model, exact ZOH for the plant;
-* beam axes (translation + rotation with a torsional spring, Y(11)-(12) structure): M_t = 185 kg,
-  J = 56 kg m^2 (+ M_e x_m^2), k_r = 7e6 N m/rad, b_y = 100 N s/m per drive, L = 0.75 m,
-  k_y = 100 N/A, |i| <= 10 A per drive; z = (y_ref - y [um], theta [urad], y' [mm/s],
-  theta' [mrad/s], v_ref [mm/s]), a = (reference acceleration [m/s^2], known head torque [N m]),
-  W = |Fd1| <= 30 N, |Fd2| <= 50 N m.
-
-The sets P are built here as the maximal positively invariant set of an LQR loop in error
-coordinates with a velocity feedforward (finitely determined, closed-form box supports), and each
-is checked by the independent vertex-LP verifier of :mod:`invariant_sets` (``verify_rci``), so the
-closed-loop tests rest on a set that is RCI for the stand-in, not on a guess.
+The stand-ins (:mod:`mpc_gantry.testing.standins`: head axis with 3 states and 1 input, beam axes
+with 5 states and 2 inputs, Ts = 1 ms, scaled units um, mm/s, A) carry the real structure, and
+each one's set P is the maximal positively invariant set of an LQR loop checked by the independent
+vertex-LP verifier of :mod:`invariant_sets` (``verify_rci``), so the closed-loop tests rest on a set
+that is RCI for the stand-in, not on a guess.
 """
 
 from __future__ import annotations
 
-import cdd
 import numpy as np
 import pytest
-from scipy.linalg import expm, solve_discrete_are
 from scipy.optimize import linprog
 
-from invariant_sets import LinearSystem, verify_rci
-from mpc_gantry.control.mpc import (
-    AxisModel,
-    AxisMPC,
-    ClarabelQP,
-    CvxpyAxisQP,
-    MPCSettings,
-    OSQPSettings,
-)
+from mpc_gantry.control.mpc import AxisMPC, PredictionModel
+from mpc_gantry.control.qp_comparison import ClarabelQP, CvxpyAxisQP
 from mpc_gantry.control.safety import MixedConstraints
+from mpc_gantry.control.settings import MPCSettings, OSQPSettings
 from mpc_gantry.errors import InputError
-
-TS = 1e-3
+from mpc_gantry.testing.standins import TS, Problem, beam_standin, head_standin
 
 # Weights in scaled units: "tracking" keeps the error at a few um, far inside the set; "boundary"
 # (Q/R of the order of Y section V's, 1e5 1/m^2 and 0.02 1/A^2 = 1e-7 1/um^2 and 0.02) lets the
 # error drift to the facets, where the constraints and the safety filter do the work.
 REGIMES = {"tracking": dict(Q=1.0, R=0.1), "boundary": dict(Q=1e-6, R=1.0)}
-
-
-# ---------------------------------------------------------------------------------------------
-# stand-ins
-# ---------------------------------------------------------------------------------------------
-
-
-def _zoh(Ac: np.ndarray, Bc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    n, m = Ac.shape[0], Bc.shape[1]
-    M = np.zeros((n + m, n + m))
-    M[:n, :n] = Ac
-    M[:n, n:] = Bc
-    E = expm(M * TS)
-    return E[:n, :n], E[:n, n:]
-
-
-def head_standin() -> dict:
-    M, b, k = 35.0, 60.0, 60.0
-    Ad, Bd = _zoh(np.array([[0, 1], [0, -b / M]]), np.array([[0, 0], [k / M, 1.0]]))
-    F = np.array([[1, -Ad[0, 1], TS], [0, Ad[1, 1], 0], [0, 0, 1]])
-    G = np.array([[-Bd[0, 0]], [Bd[1, 0]], [0]])
-    Ew = np.array([[-Bd[0, 1]], [Bd[1, 1]], [0]])
-    Ea = np.array([[0], [0], [TS]])
-    S = np.diag([1e6, 1e3, 1e3])
-    Si = np.linalg.inv(S)
-    return dict(
-        F=S @ F @ Si, G=S @ G, E_a=S @ Ea, E_w=S @ Ew,
-        W_A=np.array([[1.0], [-1.0]]), W_b=np.array([2.0, 2.0]),
-        H=np.array([[1.0, 0, 0]]), u_max=np.array([10.0]), a_max=np.array([5.0]),
-        w_max=np.array([2.0]), v_max=500.0,
-        Phi=np.array([[1.0, 0, 0], [0, -1.0, 1.0]]), c=np.array([0, 0, 1.0]),
-        xi_A=np.array([[1.0, 0], [-1.0, 0]]), xi_b=np.array([500.0, 500.0]),
-        Qx=np.diag([1 / 500**2, 1 / 200**2]), Ru=np.eye(1) / 100,
-    )  # fmt: skip
-
-
-def beam_standin(xm: float = 0.0) -> dict:
-    Mt, J0, kr, by, L, ky, Me = 185.0, 56.0, 7e6, 100.0, 0.75, 100.0, 35.0
-    J = J0 + Me * xm**2
-    Mi = np.linalg.inv(np.array([[Mt, Me * xm], [Me * xm, J]]))
-    Ac = np.zeros((4, 4))
-    Ac[0:2, 2:4] = np.eye(2)
-    Ac[2:4, 0:2] = -Mi @ np.diag([0.0, 2 * kr])
-    Ac[2:4, 2:4] = -Mi @ np.diag([2 * by, 2 * by * L**2])
-    Bc = np.zeros((4, 5))
-    Bc[2:4, 0:2] = Mi @ np.array([[ky, ky], [-ky * L, ky * L]])
-    Bc[2:4, 2:4] = Mi
-    Bc[2:4, 4] = Mi @ np.array([0.0, 1.0])
-    Ad, Bd = _zoh(Ac, Bc)  # plant state (y, theta, y', theta')
-    F = np.zeros((5, 5))
-    F[0, 0] = 1
-    F[0, 1:4] = -Ad[0, 1:4]
-    F[0, 4] = TS
-    F[1:4, 1:4] = Ad[1:4, 1:4]
-    F[4, 4] = 1
-    G = np.zeros((5, 2))
-    G[0], G[1:4] = -Bd[0, 0:2], Bd[1:4, 0:2]
-    Ew = np.zeros((5, 2))
-    Ew[0], Ew[1:4] = -Bd[0, 2:4], Bd[1:4, 2:4]
-    Ea = np.zeros((5, 2))
-    Ea[4, 0] = TS
-    Ea[0, 1], Ea[1:4, 1] = -Bd[0, 4], Bd[1:4, 4]
-    S = np.diag([1e6, 1e6, 1e3, 1e3, 1e3])
-    Si = np.linalg.inv(S)
-    Phi = np.zeros((4, 5))
-    Phi[0, 0] = Phi[1, 1] = Phi[3, 3] = 1.0
-    Phi[2, 2], Phi[2, 4] = -1.0, 1.0
-    return dict(
-        F=S @ F @ Si, G=S @ G, E_a=S @ Ea, E_w=S @ Ew,
-        W_A=np.vstack([np.eye(2), -np.eye(2)]), W_b=np.array([30.0, 50, 30, 50]),
-        H=np.array([[1.0, -xm, 0, 0, 0]]), u_max=np.array([10.0, 10.0]),
-        a_max=np.array([5.0, 100.0]), w_max=np.array([30.0, 50.0]), v_max=500.0,
-        Phi=Phi, c=np.array([0, 0, 0, 0, 1.0]),
-        xi_A=np.vstack([np.eye(2, 4), -np.eye(2, 4)]), xi_b=np.full(4, 500.0),
-        Qx=np.diag([1 / 500**2, 1e-4, 1 / 100**2, 1 / 100**2]), Ru=np.eye(2) * 1e-4,
-    )  # fmt: skip
-
-
-def _prune(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    keep = np.ones(A.shape[0], bool)
-    for i in range(A.shape[0]):
-        keep[i] = False
-        res = linprog(
-            -A[i],
-            A_ub=np.vstack([A[keep], A[i]]),
-            b_ub=np.concatenate([b[keep], [b[i] + 1.0]]),
-            bounds=[(None, None)] * A.shape[1],
-            method="highs",
-        )
-        keep[i] = res.status != 0 or -res.fun > b[i] + 1e-9
-    return keep
-
-
-def invariant_P(mod: dict) -> tuple[np.ndarray, np.ndarray]:
-    """O_inf of u = K xi + k_v v_ref on the error coordinates xi = Phi z (see module docstring)."""
-    Tm = np.vstack([mod["Phi"], mod["c"]])
-    Ah = Tm @ mod["F"] @ np.linalg.inv(Tm)
-    nx = mod["Phi"].shape[0]
-    Axx, Axv = Ah[:nx, :nx], Ah[:nx, nx]
-    Gx = (Tm @ mod["G"])[:nx]
-    kv = -np.linalg.lstsq(Gx, Axv, rcond=None)[0]
-    X = solve_discrete_are(Axx, Gx, mod["Qx"], mod["Ru"])
-    K = -np.linalg.solve(mod["Ru"] + Gx.T @ X @ Gx, Gx.T @ X @ Axx)
-    Acl = Axx + Gx @ K
-    D = np.hstack([(Axv + Gx @ kv)[:, None], (Tm @ mod["E_a"])[:nx], (Tm @ mod["E_w"])[:nx]])
-    dhi = np.concatenate([[mod["v_max"]], mod["a_max"], mod["w_max"]])
-    umax = mod["u_max"] - np.abs(kv) * mod["v_max"]
-    Hc = np.vstack([mod["xi_A"], K, -K])
-    hc = np.concatenate([mod["xi_b"], umax, umax])
-    rows, rhs = [Hc], [hc]
-    Ak = np.eye(nx)
-    acc = np.zeros(Hc.shape[0])
-    for _ in range(400):
-        acc = acc + np.abs(Hc @ Ak @ D) @ dhi
-        Ak = Acl @ Ak
-        Rt, bt = Hc @ Ak, hc - acc
-        A_all, b_all = np.vstack(rows), np.concatenate(rhs)
-        if all(
-            -linprog(-ri, A_ub=A_all, b_ub=b_all, bounds=[(None, None)] * nx, method="highs").fun
-            <= bi - 1e-9
-            for ri, bi in zip(Rt, bt, strict=True)
-        ):
-            break
-        rows.append(Rt)
-        rhs.append(bt)
-    else:
-        raise RuntimeError("stand-in set not finitely determined")
-    A_all, b_all = np.vstack(rows), np.concatenate(rhs)
-    keep = _prune(A_all, b_all)
-    return A_all[keep] @ mod["Phi"], b_all[keep]
-
-
-def _system(mod: dict) -> LinearSystem:
-    m = mod["G"].shape[1]
-    return LinearSystem(
-        F=mod["F"], G=mod["G"], E_a=mod["E_a"], a_max=mod["a_max"], E_w=mod["E_w"],
-        W_A=mod["W_A"], W_b=mod["W_b"], U_A=np.vstack([np.eye(m), -np.eye(m)]),
-        U_b=np.concatenate([mod["u_max"], mod["u_max"]]),
-    )  # fmt: skip
-
-
-def _vertices(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    mat = cdd.matrix_from_array(np.hstack([b[:, None], -A]).tolist())
-    mat.rep_type = cdd.RepType.INEQUALITY
-    g = np.array(cdd.copy_generators(cdd.polyhedron_from_matrix(mat)).array)
-    assert np.all(g[:, 0] == 1.0)  # bounded
-    return g[:, 1:]
-
-
-class Problem:
-    """A stand-in axis with its verified set."""
-
-    def __init__(self, mod: dict):
-        self.mod = mod
-        self.A, self.b = invariant_P(mod)
-        n, m = mod["F"].shape[0], mod["G"].shape[1]
-        self.n, self.m, self.p = n, m, mod["E_a"].shape[1]
-        self.C = (np.vstack([mod["c"], -mod["c"]]), np.full(2, mod["v_max"]))
-        self.U = (np.vstack([np.eye(m), -np.eye(m)]), np.concatenate([mod["u_max"]] * 2))
-        self.model = AxisModel(
-            F=mod["F"], G=mod["G"], E_a=mod["E_a"], E_w=mod["E_w"],
-            W_A=mod["W_A"], W_b=mod["W_b"], H=mod["H"],
-        )  # fmt: skip
-        self.verification = verify_rci(self.A, self.b, _system(mod), *self.C)
-        self.V = _vertices(np.vstack([self.A, self.C[0]]), np.concatenate([self.b, self.C[1]]))
-        # Independent step-1 data: unit rows and the box tightening |A E_w| w_max.
-        nrm = np.linalg.norm(self.A, axis=1)
-        self.A_n, self.b_n = self.A / nrm[:, None], self.b / nrm
-        self.h = np.abs(self.A_n @ mod["E_w"]) @ mod["w_max"]
-
-    def mpc(self, **kw) -> AxisMPC:
-        kw.setdefault("Q", 1.0)
-        kw.setdefault("R", 0.1)
-        return AxisMPC(self.model, (self.A, self.b), self.C, self.U, MPCSettings(**kw))
-
-    def step1_slack(self, z0: np.ndarray, u: np.ndarray, a0: np.ndarray) -> float:
-        """Independent step-1 check: min over rows of b - h - A z1 (unit rows)."""
-        z1 = self.mod["F"] @ z0 + self.mod["G"] @ u + self.mod["E_a"] @ a0
-        s_P = self.b_n - self.h - self.A_n @ z1
-        s_U = self.mod["u_max"] - np.abs(u)
-        return float(min(s_P.min(), s_U.min()))
-
-    def in_set(self, z: np.ndarray, tol: float = 1e-9) -> bool:
-        cn = np.linalg.norm(self.C[0], axis=1)
-        return bool(
-            np.all(self.A_n @ z <= self.b_n + tol) and np.all(self.C[0] @ z / cn <= self.C[1] / cn)
-        )
-
-    def sample(self, rng: np.random.Generator, k: int = 3) -> np.ndarray:
-        """A random point of C ∩ P: a convex combination of a few vertices (often near the edge)."""
-        idx = rng.choice(self.V.shape[0], size=min(k, self.V.shape[0]), replace=False)
-        return rng.dirichlet(np.full(idx.size, 0.4)) @ self.V[idx]
-
-    def a_preview(self, rng: np.random.Generator, N: int) -> np.ndarray:
-        amax = self.mod["a_max"]
-        a = rng.uniform(-amax, amax, size=(N, self.p))
-        if rng.random() < 0.5:  # half of the draws at a vertex of the known-input box
-            a[0] = np.where(rng.random(self.p) < 0.5, amax, -amax)
-        return a
 
 
 @pytest.fixture(scope="module")
@@ -702,7 +484,7 @@ def test_switching_instances_and_update_agree(beam, formulation):
     xs = (-0.05, 0.0, 0.05)
     mods = [beam_standin(x) for x in xs]
     models = [
-        AxisModel(
+        PredictionModel(
             F=m["F"], G=m["G"], E_a=m["E_a"], E_w=m["E_w"], W_A=m["W_A"], W_b=m["W_b"], H=m["H"]
         )
         for m in mods
@@ -742,7 +524,7 @@ def test_switching_instances_and_update_agree(beam, formulation):
 def test_p_shared_or_per_model(beam):
     mods = [beam_standin(x) for x in (-0.05, 0.05)]
     models = [
-        AxisModel(F=m["F"], G=m["G"], E_a=m["E_a"], E_w=m["E_w"], W_A=m["W_A"], W_b=m["W_b"],
+        PredictionModel(F=m["F"], G=m["G"], E_a=m["E_a"], E_w=m["E_w"], W_A=m["W_A"], W_b=m["W_b"],
                   H=m["H"])
         for m in mods
     ]  # fmt: skip

@@ -1,4 +1,4 @@
-"""Exact step-1 check, projection and recovery (mpc_gantry.control.safety).
+"""Exact step-1 check, projection and recovery (mpc_gantry.control.safety and .geometry).
 
 Independent references: projections are compared with an accurate interior-point QP (cvxpy +
 Clarabel), polygons with cddlib's vertex enumeration, recovery inputs with a HiGHS LP written
@@ -13,6 +13,11 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
+from mpc_gantry.control.geometry import (
+    clip_polygon,
+    project_onto_halfplanes_2d,
+    project_onto_polygon,
+)
 from mpc_gantry.control.safety import (
     KIND_INPUT,
     KIND_MIXED,
@@ -21,9 +26,6 @@ from mpc_gantry.control.safety import (
     SafetyFilter,
     Step1Rows,
     build_step1_rows,
-    clip_polygon,
-    project_onto_halfplanes_2d,
-    project_onto_polygon,
     support_function,
 )
 from mpc_gantry.errors import InputError

@@ -1,11 +1,11 @@
 """Industrial baselines: independent-axis control and García-Herreros's model-based decoupling.
 
-Both controllers implement the :class:`mpc_gantry.workflows.simulation.Controller` protocol and run on
-either machine through its :class:`~mpc_gantry.machine.parameters.ControlParams` (Yuan's coordinates
-``q = (x_m, y_N, theta)``, inputs ``u = (i_x, i_1, i_2)`` in the machine's units: A for the laser
-cutter, N for the ETEL gantry whose force constants are 1 N/N). Neither saturates anything (the
-plant does); each reports per step the commanded drive forces [N] so that peak forces can be
-compared (``force_x_N``, ``force_1_N``, ``force_2_N``).
+Both controllers implement the :class:`mpc_gantry.control.interface.Controller` protocol and run
+on either machine through its :class:`~mpc_gantry.machine.parameters.ControlParams` (Yuan's
+coordinates ``q = (x_m, y_N, theta)``, inputs ``u = (i_x, i_1, i_2)`` in the machine's units: A
+for the laser cutter, N for the ETEL gantry whose force constants are 1 N/N). Neither saturates
+anything (the plant does); each reports per step the commanded drive forces [N] so that peak
+forces can be compared (``force_x_N``, ``force_1_N``, ``force_2_N``).
 
 Reference conventions (shared by both)
 --------------------------------------
@@ -27,12 +27,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from mpc_gantry.control.interface import Feedback
 from mpc_gantry.errors import InputError
 from mpc_gantry.machine.parameters import ControlParams, Machine
-from mpc_gantry.control.interface import Feedback
+from mpc_gantry.motion.reference import Trajectory
+from mpc_gantry.validation import check_number
 
 __all__ = [
     "IndependentTuning",
@@ -46,13 +49,6 @@ __all__ = [
 ]
 
 BASELINES = ("independent", "decoupling")
-
-
-def _positive(name: str, value: float, unit: str) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise InputError(name, value, f"a finite number > 0 in {unit}")
-    if value <= 0:
-        raise InputError(name, value, f"a finite number > 0 in {unit}")
 
 
 # --------------------------------------------------------------------------------- reference
@@ -74,7 +70,7 @@ class ReferenceSampler:
     sample the final rest state is held.
     """
 
-    def __init__(self, traj, d: float):
+    def __init__(self, traj: Trajectory, d: float):
         p = np.asarray(traj.p, float)
         v = np.asarray(traj.v, float)
         Ts = float(traj.Ts)
@@ -86,7 +82,13 @@ class ReferenceSampler:
         self.K = p.shape[0] - 1
 
     def ref(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Position [m], velocity [m/s], acceleration [m/s^2] of (x, y-drive) at sample k."""
+        """Position [m], velocity [m/s], acceleration [m/s^2] of (x, y-drive) at sample k.
+
+        Parameters
+        ----------
+        k : int
+            Sample index (clamped to the trajectory).
+        """
         kk = min(max(int(k), 0), self.K)
         return self.p[kk], self.v_c[kk], self.a_c[kk]
 
@@ -134,7 +136,7 @@ class IndependentTuning:
     def __post_init__(self) -> None:
         for name in ("f_velocity_x", "f_velocity_y", "f_integral_x", "f_integral_y",
                      "f_position_x", "f_position_y"):
-            _positive(f"tuning.{name}", getattr(self, name), "Hz")
+            check_number(f"tuning.{name}", getattr(self, name), unit="Hz", low=0.0, low_open=True)
 
     @classmethod
     def for_machine(cls, machine: Machine) -> IndependentTuning:
@@ -178,8 +180,16 @@ class IndependentAxisControl:
         self._tuning_arg = tuning
         self.tuning: IndependentTuning | None = tuning
 
-    def reset(self, traj, machine: Machine) -> None:
-        """Bind the trajectory and machine; zero the integrators."""
+    def reset(self, traj: Trajectory, machine: Machine) -> None:
+        """Bind the trajectory and machine; zero the integrators.
+
+        Parameters
+        ----------
+        traj : Trajectory
+            The reference (SI units).
+        machine : Machine
+            Gives the control parameters and the default tuning.
+        """
         cp = machine.control_params()
         self.cp: ControlParams = cp
         self.tuning = self._tuning_arg or IndependentTuning.for_machine(machine)
@@ -195,8 +205,17 @@ class IndependentAxisControl:
         self.gain = np.array([cp.kx, cp.ky, cp.ky])
         self.integ = np.zeros(3)
 
-    def control(self, fb: Feedback) -> tuple[np.ndarray, dict]:
-        """Drive inputs ``(i_x, i_1, i_2)`` [A or N] for step ``fb.k``."""
+    def control(self, fb: Feedback) -> tuple[np.ndarray, dict[str, Any]]:
+        """Drive inputs ``(i_x, i_1, i_2)`` [A or N] for step ``fb.k``.
+
+        Parameters
+        ----------
+        fb : Feedback
+            Measurements at step ``fb.k`` (SI units).
+        """
+        t = self.tuning
+        if t is None:
+            raise RuntimeError("control() called before reset()")
         p_r, v_r, a_r = self.ref.ref(fb.k)
         v1, v2 = _drive_velocities(fb, self.cp.L)
         pos = np.array([fb.x_m, fb.y_1, fb.y_2])
@@ -204,7 +223,6 @@ class IndependentAxisControl:
         p_ref = np.array([p_r[0], p_r[1], p_r[1]])
         v_ref = np.array([v_r[0], v_r[1], v_r[1]])
         a_ref = np.array([a_r[0], a_r[1], a_r[1]])
-        t = self.tuning
         v_cmd = self.Kp * (p_ref - pos) + (v_ref if t.velocity_ff else 0.0)
         e_v = v_cmd - vel
         ff = self.m_hat * a_ref if t.acceleration_ff else np.zeros(3)
@@ -214,8 +232,14 @@ class IndependentAxisControl:
                 "ff_1_N": ff[1], "ff_2_N": ff[2]}
         return force / self.gain, info
 
-    def observe(self, fb_next: Feedback) -> dict:
-        """Nothing to learn after the step."""
+    def observe(self, fb_next: Feedback) -> dict[str, Any]:
+        """Nothing to learn after the step.
+
+        Parameters
+        ----------
+        fb_next : Feedback
+            Measurements after the step (unused).
+        """
         return {}
 
 
@@ -321,8 +345,10 @@ class DecouplingTuning:
 
     def __post_init__(self) -> None:
         for name in ("f_velocity", "f_integral", "f_position"):
-            _positive(f"tuning.{name}", getattr(self, name), "Hz")
-        _positive("tuning.coulomb_v_scale", self.coulomb_v_scale, "m/s")
+            check_number(f"tuning.{name}", getattr(self, name), unit="Hz", low=0.0, low_open=True)
+        check_number(
+            "tuning.coulomb_v_scale", self.coulomb_v_scale, unit="m/s", low=0.0, low_open=True
+        )
 
     @classmethod
     def for_machine(cls, machine: Machine) -> DecouplingTuning:
@@ -386,8 +412,16 @@ class DecouplingControl:
         self._tuning_arg = tuning
         self.tuning: DecouplingTuning | None = tuning
 
-    def reset(self, traj, machine: Machine) -> None:
-        """Bind the trajectory and machine; zero the integrators."""
+    def reset(self, traj: Trajectory, machine: Machine) -> None:
+        """Bind the trajectory and machine; zero the integrators.
+
+        Parameters
+        ----------
+        traj : Trajectory
+            The reference (SI units).
+        machine : Machine
+            Gives the control parameters and the default tuning.
+        """
         cp = machine.control_params()
         self.cp = cp
         self.tuning = self._tuning_arg or DecouplingTuning.for_machine(machine)
@@ -395,9 +429,17 @@ class DecouplingControl:
         self.ref = ReferenceSampler(traj, cp.d)
         self.integ = np.zeros(3)  # integrals of the (x, eta1, eta2) position errors [m s, rad s]
 
-    def control(self, fb: Feedback) -> tuple[np.ndarray, dict]:
-        """Drive inputs ``(i_x, i_1, i_2)`` [A or N] for step ``fb.k``."""
+    def control(self, fb: Feedback) -> tuple[np.ndarray, dict[str, Any]]:
+        """Drive inputs ``(i_x, i_1, i_2)`` [A or N] for step ``fb.k``.
+
+        Parameters
+        ----------
+        fb : Feedback
+            Measurements at step ``fb.k`` (SI units).
+        """
         cp, t = self.cp, self.tuning
+        if t is None:
+            raise RuntimeError("control() called before reset()")
         p_r, v_r, a_r = self.ref.ref(fb.k)
         mt = modal_transform(cp, float(p_r[0]))
         phi12 = mt["phi12"]
@@ -434,15 +476,23 @@ class DecouplingControl:
                 "eta1_err_m": e[1], "eta2_err_rad": e[2]}
         return np.array([Fx / cp.kx, F1 / cp.ky, F2 / cp.ky]), info
 
-    def observe(self, fb_next: Feedback) -> dict:
-        """Nothing to learn after the step."""
+    def observe(self, fb_next: Feedback) -> dict[str, Any]:
+        """Nothing to learn after the step.
+
+        Parameters
+        ----------
+        fb_next : Feedback
+            Measurements after the step (unused).
+        """
         return {}
 
 
 # ----------------------------------------------------------------------------------- factory
 
 
-def make(name: str, scenario=None, machine: Machine | None = None):
+def make(
+    name: str, scenario: Any = None, machine: Machine | None = None
+) -> IndependentAxisControl | DecouplingControl:
     """A baseline controller by name.
 
     Parameters

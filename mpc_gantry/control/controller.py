@@ -1,7 +1,7 @@
 """The bounded-error controller: the head-axis MPC, then the beam-axes MPC with the head's force as
 a known input, both constrained at step 1 by their verified invariant sets.
 
-Order within a step (DESIGN sections 5 and 7): the head MPC solves first; its first input fixes the
+Order within a step (docs/theory.md §5 and §8): the head MPC solves first; its first input fixes the
 head force ``f_x = kx i_x - bx x_dot_m`` exactly, which the beam MPC receives as a known input at
 step 1 (later steps use the head's plan). After the plant step the controller measures the one-step
 residual of each axis' discrete model and reports its utilisation of the set ``W`` it was certified
@@ -10,24 +10,60 @@ for: above 1 the guarantee does not cover that step.
 
 from __future__ import annotations
 
+from typing import Any, Protocol
+
 import numpy as np
 
-from mpc_gantry.control.mpc import AxisModel as MPCModel
-from mpc_gantry.control.mpc import AxisMPC, MPCSettings
+from mpc_gantry.control.interface import Feedback
+from mpc_gantry.control.mpc import AxisMPC, PredictionModel
 from mpc_gantry.control.safety import MixedConstraints
+from mpc_gantry.control.settings import MPCSettings
+from mpc_gantry.machine.parameters import Machine
 from mpc_gantry.models.lti import MM_S, UM, beam_residual, beam_state, head_residual, head_state
-from mpc_gantry.sets.bank import SetPair
+from mpc_gantry.motion.reference import Trajectory
+from mpc_gantry.sets.compute import AxisSet, SetPair
+
+__all__ = ["BoundedErrorMPC", "MPCWeights"]
 
 
-def _mpc_models(axis_set, H: np.ndarray) -> list[MPCModel]:
+class MPCWeights(Protocol):
+    """What the controller reads from a scenario's MPC section (``workflows.scenario.MPCSpec``).
+
+    Attributes
+    ----------
+    horizon : int
+        Horizon N (steps).
+    Q_x, Q_y : float
+        Position-error weights of the head and beam axes [1/m^2].
+    R_x, R_y : float
+        Input weights [1/A^2].
+    """
+
+    @property
+    def horizon(self) -> int: ...
+
+    @property
+    def Q_x(self) -> float: ...
+
+    @property
+    def R_x(self) -> float: ...
+
+    @property
+    def Q_y(self) -> float: ...
+
+    @property
+    def R_y(self) -> float: ...
+
+
+def _mpc_models(axis_set: AxisSet, H: np.ndarray) -> list[PredictionModel]:
     pb = axis_set.problem
     return [
-        MPCModel(F=m.F, G=m.G, E_a=m.E_a, E_w=m.E_w, W_A=r.W_A, W_b=r.W_b, H=H)
+        PredictionModel(F=m.F, G=m.G, E_a=m.E_a, E_w=m.E_w, W_A=r.W_A, W_b=r.W_b, H=H)
         for m, r in zip(pb.models, pb.residuals, strict=True)
     ]
 
 
-def _mixed(axis_set) -> list[MixedConstraints] | None:
+def _mixed(axis_set: AxisSet) -> list[MixedConstraints] | None:
     out = []
     for s in axis_set.problem.systems:
         if s.Y_b.size == 0:
@@ -44,13 +80,16 @@ class BoundedErrorMPC:
     pair : SetPair
         The verified sets (and the models and disturbance sets they were computed for).
     machine : Machine
-    mpc_spec : MPCSpec
+        The machine (its control parameters give the current limits and force constants).
+    mpc_spec : MPCWeights
         Horizon and the SI weights of the scenario (converted here to the scaled units).
     constrained : bool
         ``False`` gives the comparison MPC with the same cost but no set constraints.
     """
 
-    def __init__(self, pair: SetPair, machine, mpc_spec, constrained: bool = True):
+    def __init__(
+        self, pair: SetPair, machine: Machine, mpc_spec: MPCWeights, constrained: bool = True
+    ):
         self.pair = pair
         self.cp = machine.control_params()
         self.constrained = constrained
@@ -61,9 +100,14 @@ class BoundedErrorMPC:
         hy = np.array([[1.0, 0.0, 0.0, 0.0, 0.0]])
         # Condensed QP (inputs only): on the real bank it solved 2-3x faster than the sparse form
         # and closer to Clarabel's optimum (docs/mpc.md); both are checked exactly afterwards.
-        common = {"N": N, "constrain_sets": constrained, "formulation": "condensed"}
-        set_x = MPCSettings(Q=mpc_spec.Q_x * UM**2, R=mpc_spec.R_x, **common)
-        set_y = MPCSettings(Q=mpc_spec.Q_y * UM**2, R=mpc_spec.R_y, **common)
+        set_x = MPCSettings(
+            N=N, Q=mpc_spec.Q_x * UM**2, R=mpc_spec.R_x, constrain_sets=constrained,
+            formulation="condensed",
+        )  # fmt: skip
+        set_y = MPCSettings(
+            N=N, Q=mpc_spec.Q_y * UM**2, R=mpc_spec.R_y, constrain_sets=constrained,
+            formulation="condensed",
+        )  # fmt: skip
         U_x = (np.array([[1.0], [-1.0]]), np.full(2, self.cp.ix_max))
         U_y = (np.vstack([np.eye(2), -np.eye(2)]), np.full(4, self.cp.iy_max))
         h, b = pair.head, pair.beam
@@ -77,9 +121,18 @@ class BoundedErrorMPC:
         )
         self.N = N
         self.grid = pair.grid
+        self._last: tuple[Feedback, float, np.ndarray, float, int] | None = None
 
-    def reset(self, traj, machine) -> None:
-        """Prepare for a run along ``traj``."""
+    def reset(self, traj: Trajectory, machine: Machine) -> None:
+        """Prepare for a run along ``traj``.
+
+        Parameters
+        ----------
+        traj : Trajectory
+            The reference (SI units).
+        machine : Machine
+            Unused (the machine was bound at construction); part of the controller protocol.
+        """
         self.traj = traj
         self.mpc_x.reset()
         self.mpc_y.reset()
@@ -91,8 +144,14 @@ class BoundedErrorMPC:
         self._last = None
         self.K = K
 
-    def control(self, fb) -> tuple[np.ndarray, dict]:
-        """Inputs ``(i_x, i_1, i_2)`` [A] for feedback ``fb`` and what happened."""
+    def control(self, fb: Feedback) -> tuple[np.ndarray, dict[str, Any]]:
+        """Inputs ``(i_x, i_1, i_2)`` [A] for feedback ``fb`` and what happened.
+
+        Parameters
+        ----------
+        fb : Feedback
+            Measurements at step ``fb.k`` (SI units).
+        """
         k = fb.k
         cp, traj, N = self.cp, self.traj, self.N
         xd, yd = traj.p[k]
@@ -112,7 +171,7 @@ class BoundedErrorMPC:
         zy = beam_state(yd, vy, fb.y_N, fb.y_dot_N, fb.theta, fb.theta_dot, cp.d)
         ry = self.mpc_y.step(zy, a_prev_y, segment=seg)
         u = np.array([ix, float(ry.u[0]), float(ry.u[1])])
-        events = []
+        events: list[str] = []
         for ax, r in (("x", rx), ("y", ry)):
             if r.recovery:
                 events.append(f"step {k}: {ax}-axis recovery law (no safe input: state left set)")
@@ -144,20 +203,31 @@ class BoundedErrorMPC:
         }
         return u, info
 
-    def observe(self, fb_next) -> dict:
-        """Residual utilisation of the step just taken."""
+    def observe(self, fb_next: Feedback) -> dict[str, Any]:
+        """Residual utilisation of the step just taken.
+
+        Parameters
+        ----------
+        fb_next : Feedback
+            Measurements after the step (SI units).
+        """
+        if self._last is None:
+            raise RuntimeError("observe() called before control()")
         fb, ix, iy, f0, seg = self._last
         hx = self.pair.head.problem
         mx = hx.models[0]
-        r_x = head_residual(mx, [fb.x_m, fb.x_dot_m], [ix], [fb_next.x_m, fb_next.x_dot_m])
+        r_x = head_residual(
+            mx, np.array([fb.x_m, fb.x_dot_m]), np.array([ix]),
+            np.array([fb_next.x_m, fb_next.x_dot_m]),
+        )  # fmt: skip
         util_x = hx.residuals[0].utilisation(r_x)
         hy = self.pair.beam.problem
         my = hy.models[seg]
-        xi = [fb.y_N, fb.y_dot_N, fb.theta, fb.theta_dot]
-        xi1 = [fb_next.y_N, fb_next.y_dot_N, fb_next.theta, fb_next.theta_dot]
+        xi = np.array([fb.y_N, fb.y_dot_N, fb.theta, fb.theta_dot])
+        xi1 = np.array([fb_next.y_N, fb_next.y_dot_N, fb_next.theta, fb_next.theta_dot])
         r_y = beam_residual(my, xi, iy, f0, xi1)
         util_y = hy.residuals[seg].utilisation(r_y)
-        events = []
+        events: list[str] = []
         if util_x > 1.0:
             events.append(f"step {fb.k}: head residual {util_x:.2f} x W (outside the certified W)")
         if util_y > 1.0:

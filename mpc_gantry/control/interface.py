@@ -8,9 +8,12 @@ workflow layer that runs them.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
+
+from mpc_gantry.machine.parameters import Machine
+from mpc_gantry.motion.reference import Trajectory
 
 __all__ = ["Controller", "Feedback"]
 
@@ -50,8 +53,34 @@ class Controller(Protocol):
 
     name: str
 
-    def reset(self, traj, machine) -> None: ...
+    def reset(self, traj: Trajectory, machine: Machine) -> None:
+        """Bind the reference and the machine before a run; forget any state.
 
-    def control(self, fb: Feedback) -> tuple[np.ndarray, dict]: ...
+        Parameters
+        ----------
+        traj : Trajectory
+            The reference the run will follow.
+        machine : Machine
+            The machine being controlled.
+        """
+        ...
 
-    def observe(self, fb_next: Feedback) -> dict: ...
+    def control(self, fb: Feedback) -> tuple[np.ndarray, dict[str, Any]]:
+        """Inputs ``(i_x, i_1, i_2)`` for step ``fb.k`` and a dict of what happened.
+
+        Parameters
+        ----------
+        fb : Feedback
+            What the drives measured at step k.
+        """
+        ...
+
+    def observe(self, fb_next: Feedback) -> dict[str, Any]:
+        """What the controller learns from the measurements after the step.
+
+        Parameters
+        ----------
+        fb_next : Feedback
+            The measurement at step k + 1, after the input was applied.
+        """
+        ...

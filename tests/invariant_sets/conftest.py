@@ -2,17 +2,11 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from standin_models import beam_axis, head_axis  # noqa: E402
-
-from invariant_sets import lqr_gain, max_rci, rpi_inner  # noqa: E402
+from invariant_sets import lqr_gain, max_rci, rpi_inner
+from mpc_gantry.testing.standins import beam_axis, head_axis
 
 HEAD_Q = np.diag([1.0, 1e-2, 1e-2])
 BEAM_Q = np.diag([1.0, 1.0, 1e-2, 1e-2, 1e-2])

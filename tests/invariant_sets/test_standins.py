@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from conftest import beam_gains, head_gains
 from scipy.optimize import linprog
-from standin_models import beam_axis, head_axis
 
 from invariant_sets import LinearSystem, Polytope, grow_rci, max_rci, rpi_inner, verify_rci
+from mpc_gantry.testing.standins import beam_axis, head_axis
 
 
 def _verify(res, sys, S):
