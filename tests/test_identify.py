@@ -17,19 +17,13 @@ import numpy as np
 import pytest
 
 from mpc_gantry import cli
+from mpc_gantry.cli.commissioning import register
 from mpc_gantry.commissioning import experiments as ex
-from mpc_gantry.commissioning.identification import (
-    Estimate,
-    _discrete_position_frf,
-    _native_estimates,
-    identify,
-    linear_model,
-    load_log,
-    log_from_dict,
-    register_cli,
-    save_log,
-    write_machine_toml,
-)
+from mpc_gantry.commissioning.estimates import Estimate
+from mpc_gantry.commissioning.frequency import discrete_position_frf, linear_model
+from mpc_gantry.commissioning.identification import identify, write_machine_toml
+from mpc_gantry.commissioning.logs import load_log, log_from_dict, save_log
+from mpc_gantry.commissioning.machine_file import machine_toml_text, native_estimates
 from mpc_gantry.errors import InputError
 from mpc_gantry.machine.parameters import load_machine, machine_from_dict
 from mpc_gantry.machine.plant import GantryPlant, PlantOptions
@@ -175,7 +169,7 @@ def test_mass_split_inverts_the_lumping():
                     (machine_from_dict(doc), ("m_1", "m_2", "m_b", "m_h", "J_b", "J_h"))):
         cp = m.control_params()
         est = {k: Estimate(k, getattr(cp, k), 0.01, "-", "x") for k in ("Me", "Mt", "Md", "J0")}
-        nat = _native_estimates(m, est)
+        nat = native_estimates(m, est)
         for k in keys:
             assert math.isclose(nat[k].value, getattr(m.params, k), rel_tol=1e-9), k
 
@@ -216,7 +210,7 @@ def test_discrete_frf_matches_scipy_zoh():
     f = np.array([3.0, 20.0, 44.0, 80.0, 200.0])
     z = np.exp(2j * np.pi * f * Ts)
     H = [(Cd @ np.linalg.solve(zk * np.eye(6) - Ad, Bd))[0, 0] for zk in z]
-    np.testing.assert_allclose(_discrete_position_frf(p, -0.3, 2, f, Ts), H, rtol=1e-7)
+    np.testing.assert_allclose(discrete_position_frf(p, -0.3, 2, f, Ts), H, rtol=1e-7)
 
 
 def test_log_round_trip_csv_and_npz(laser, tmp_path):
@@ -369,15 +363,13 @@ def test_cli_identify_writes_report(etel, tmp_path):
     _t, nominal, logs, _res = etel
     paths = [str(save_log(lg, tmp_path / f"run{i}.csv")) for i, lg in enumerate(logs)]
     base = tmp_path / "nominal.toml"
-    from mpc_gantry.commissioning.identification import machine_toml_text
-
     base.write_text(machine_toml_text({"name": nominal.name, "kind": nominal.kind,
                                        "description": "", "params": {
                                            k: {"value": float(getattr(nominal.params, k)),
                                                "unit": u, "source": "test"}
                                            for k, u in _units(nominal).items()}}))
     parser = argparse.ArgumentParser()
-    register_cli(parser.add_subparsers(dest="cmd"))
+    register(parser.add_subparsers(dest="cmd"))
     args = parser.parse_args(["identify", *paths, "--base", str(base), "--out",
                               str(tmp_path / "out")])
     assert args.func(args) == 0
@@ -398,9 +390,9 @@ def test_cli_identify_writes_report(etel, tmp_path):
 
 
 def _units(machine):
-    from mpc_gantry.machine.parameters import _SPEC
+    from mpc_gantry.machine.parameters import parameter_units
 
-    return {k: v[0] for k, v in _SPEC[machine.kind].items()}
+    return parameter_units(machine.kind)
 
 
 def test_cli_experiments_writes_programs(tmp_path):

@@ -19,10 +19,11 @@ Yuan's coordinates and input order (``x_m``, ``y_1``, ``y_2``; ``i_x``, ``i_1``,
     and rates).
 
 Motion programs are position references; :func:`simulate` runs them on the high-fidelity
-:class:`~mpc_gantry.machine.plant.GantryPlant` under an independent-axis PID loop with mass feedforward (the
-kind of servo a commissioning engineer has before a model exists) and logs what a real machine
-would log: time, the three encoder readings and the applied currents (forces). On a real machine the
-same reference file (:meth:`Experiment.to_csv`) is fed to the machine's own servo.
+:class:`~mpc_gantry.machine.plant.GantryPlant` under an independent-axis PID loop with mass
+feedforward (the kind of servo a commissioning engineer has before a model exists) and logs what a
+real machine would log: time, the three encoder readings and the applied currents (forces). On a
+real machine the same reference file (:meth:`Experiment.to_csv`) is fed to the machine's own
+servo.
 """
 
 from __future__ import annotations
@@ -30,15 +31,25 @@ from __future__ import annotations
 import io
 import math
 import os
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from mpc_gantry.errors import InputError
 from mpc_gantry.fileio import write_atomic
 from mpc_gantry.machine.parameters import Machine
+from mpc_gantry.validation import check_int, check_number
 
+if TYPE_CHECKING:
+    from mpc_gantry.machine.plant import PlantOptions
+
+__all__ = ["EXPERIMENT_KINDS", "LOG_COLUMNS", "Experiment", "ServoSettings", "beam_motion", "chirp",
+           "head_motion", "rotation_hold", "rotation_motion", "simulate", "write_csv_atomic"]
+
+#: the identification runs, one generator each
 EXPERIMENT_KINDS = ("chirp", "beam_motion", "head_motion", "rotation_hold", "rotation_motion")
 #: columns of a measured log, in order
 LOG_COLUMNS = ("t", "x_m", "y_1", "y_2", "u_x", "u_1", "u_2")
@@ -73,14 +84,14 @@ class Experiment:
     ref: np.ndarray
     u_ff: np.ndarray
     x_bar_m: float
-    settings: dict = field(default_factory=dict)
+    settings: dict[str, Any] = field(default_factory=dict)
 
     @property
     def duration(self) -> float:
         """Length of the run [s]."""
         return float(self.t[-1] + self.Ts)
 
-    def to_csv(self, path: str | os.PathLike) -> Path:
+    def to_csv(self, path: str | os.PathLike[str]) -> Path:
         """Write the program (t, references, open-loop inputs) as CSV, atomically.
 
         Parameters
@@ -99,7 +110,8 @@ class Experiment:
         return write_csv_atomic(path, data, header)
 
 
-def write_csv_atomic(path: str | os.PathLike, data: np.ndarray, header_lines: list[str]) -> Path:
+def write_csv_atomic(path: str | os.PathLike[str], data: np.ndarray,
+                     header_lines: list[str]) -> Path:
     """Write ``data`` as CSV with ``#``-comment header lines (last one: column names), atomically.
 
     Parameters
@@ -122,19 +134,10 @@ def write_csv_atomic(path: str | os.PathLike, data: np.ndarray, header_lines: li
     return write_atomic(path, buf.getvalue())
 
 
-def _check_pos(name: str, v: float, unit: str, hi: float = math.inf) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not (
-            0 < v <= hi):
-        raise InputError(name, v, f"a number in (0, {hi:g}] {unit}")
-    return float(v)
-
-
-def _check_x_bar(machine: Machine, x_bar_m: float) -> float:
+def _x_bar_in_travel(machine: Machine, x_bar_m: float) -> float:
+    """``x_bar_m`` [m] if it lies in the machine's head travel."""
     (lo, hi), _ = machine.travel()
-    if isinstance(x_bar_m, bool) or not isinstance(x_bar_m, int | float) or not (
-            lo <= x_bar_m <= hi):
-        raise InputError("x_bar_m", x_bar_m, f"a head position in [{lo:g}, {hi:g}] m")
-    return float(x_bar_m)
+    return check_number("x_bar_m", x_bar_m, unit="m", low=lo, high=hi)
 
 
 def chirp(machine: Machine, x_bar_m: float = 0.0, drive: int = 1, amplitude: float | None = None,
@@ -173,23 +176,21 @@ def chirp(machine: Machine, x_bar_m: float = 0.0, drive: int = 1, amplitude: flo
     Experiment
     """
     cp = machine.control_params()
-    x_bar_m = _check_x_bar(machine, x_bar_m)
-    if isinstance(head_hold_hz, bool) or not isinstance(head_hold_hz, int | float) or not (
-            0 <= head_hold_hz <= 0.1 / Ts):
-        raise InputError("head_hold_hz", head_hold_hz, f"a bandwidth in [0, {0.1 / Ts:g}] Hz")
-    wh = 2 * math.pi * float(head_hold_hz)
+    x_bar_m = _x_bar_in_travel(machine, x_bar_m)
+    wh = 2 * math.pi * check_number("head_hold_hz", head_hold_hz, unit="Hz", low=0.0,
+                                    high=0.1 / Ts)
     head_kp = cp.Me / cp.kx * wh**2
     head_kd = cp.Me / cp.kx * 2 * 0.8 * wh
     if drive not in (1, 2):
         raise InputError("drive", drive, "1 or 2")
-    Ts = _check_pos("Ts", Ts, "s", 0.1)
-    amp = 0.4 * cp.iy_max if amplitude is None else _check_pos("amplitude", amplitude, "A or N",
-                                                               cp.iy_max)
-    f0 = _check_pos("f0_hz", f0_hz, "Hz", 0.5 / Ts)
-    f1 = _check_pos("f1_hz", f1_hz, "Hz", 0.45 / Ts)
+    Ts = check_number("Ts", Ts, unit="s", low=0.0, high=0.1, low_open=True)
+    amp = 0.4 * cp.iy_max if amplitude is None else check_number(
+        "amplitude", amplitude, unit="A or N", low=0.0, high=cp.iy_max, low_open=True)
+    f0 = check_number("f0_hz", f0_hz, unit="Hz", low=0.0, high=0.5 / Ts, low_open=True)
+    f1 = check_number("f1_hz", f1_hz, unit="Hz", low=0.0, high=0.45 / Ts, low_open=True)
     if f1 <= f0:
         raise InputError("f1_hz", f1_hz, f"greater than f0_hz = {f0:g} Hz")
-    T = _check_pos("duration_s", duration_s, "s", 3600.0)
+    T = check_number("duration_s", duration_s, unit="s", low=0.0, high=3600.0, low_open=True)
     # open loop, the beam moves like a free mass at the start of the sweep: amplitude of
     # ky i / (Mt w0^2) [m]; it must stay well inside the Y travel
     _, (ylo, yhi) = machine.travel()
@@ -232,7 +233,8 @@ def _trapezoid(dist: float, v: float, a: float, Ts: float) -> np.ndarray:
     return np.minimum(s, dist)
 
 
-def _cycles(span: float, speeds, accel: float, Ts: float, pause_s: float = 0.2) -> np.ndarray:
+def _cycles(span: float, speeds: tuple[float, ...], accel: float, Ts: float,
+            pause_s: float = 0.2) -> np.ndarray:
     """Back-and-forth moves over ``[-span/2, span/2]`` at each speed, with pauses."""
     pause = np.zeros(int(round(pause_s / Ts)))
     parts = [pause - span / 2]
@@ -255,7 +257,7 @@ def _check_plateaus(speeds: tuple[float, ...], accel: float, span: float, name: 
                          "constant-speed plateau: lower them or raise the acceleration")
 
 
-def _speeds(speeds, name: str) -> tuple[float, ...]:
+def _speeds(speeds: Iterable[float], name: str) -> tuple[float, ...]:
     try:
         vals = tuple(float(v) for v in speeds)
     except TypeError as exc:
@@ -265,8 +267,9 @@ def _speeds(speeds, name: str) -> tuple[float, ...]:
     return vals
 
 
-def beam_motion(machine: Machine, speeds=(0.1, 0.2, 0.3, 0.5), accel: float = 2.0,
-                span_m: float | None = None, x_bar_m: float = 0.0, Ts: float = 1e-3) -> Experiment:
+def beam_motion(machine: Machine, speeds: Iterable[float] = (0.1, 0.2, 0.3, 0.5),
+                accel: float = 2.0, span_m: float | None = None, x_bar_m: float = 0.0,
+                Ts: float = 1e-3) -> Experiment:
     """Synchronised Y-drive cycles (Garcia sec. 2.4): plateaus at ``speeds``, ramps at ``accel``.
 
     Parameters
@@ -289,12 +292,13 @@ def beam_motion(machine: Machine, speeds=(0.1, 0.2, 0.3, 0.5), accel: float = 2.
     Experiment
     """
     (_, _), (ylo, yhi) = machine.travel()
-    x_bar_m = _check_x_bar(machine, x_bar_m)
+    x_bar_m = _x_bar_in_travel(machine, x_bar_m)
     span = (min(0.6 * (yhi - ylo), 0.5) if span_m is None
-            else _check_pos("span_m", span_m, "m", yhi - ylo))
+            else check_number("span_m", span_m, unit="m", low=0.0, high=yhi - ylo,
+                              low_open=True))
     vs = _speeds(speeds, "speeds")
-    a = _check_pos("accel", accel, "m/s^2", 100.0)
-    Ts = _check_pos("Ts", Ts, "s", 0.1)
+    a = check_number("accel", accel, unit="m/s^2", low=0.0, high=100.0, low_open=True)
+    Ts = check_number("Ts", Ts, unit="s", low=0.0, high=0.1, low_open=True)
     _check_plateaus(vs, a, span, "speeds", "m/s")
     y = _cycles(span, vs, a, Ts) + 0.5 * (ylo + yhi)
     n = y.size
@@ -303,8 +307,8 @@ def beam_motion(machine: Machine, speeds=(0.1, 0.2, 0.3, 0.5), accel: float = 2.
                       dict(speeds=list(vs), accel=a, span_m=span))
 
 
-def head_motion(machine: Machine, speeds=(0.1, 0.2, 0.3, 0.5), accel: float = 2.0,
-                span_m: float | None = None, Ts: float = 1e-3) -> Experiment:
+def head_motion(machine: Machine, speeds: Iterable[float] = (0.1, 0.2, 0.3, 0.5),
+                accel: float = 2.0, span_m: float | None = None, Ts: float = 1e-3) -> Experiment:
     """Head cycles with the beam held (Garcia sec. 2.4, the payload axis first).
 
     Parameters
@@ -326,10 +330,11 @@ def head_motion(machine: Machine, speeds=(0.1, 0.2, 0.3, 0.5), accel: float = 2.
     """
     (xlo, xhi), _ = machine.travel()
     span = (min(0.6 * (xhi - xlo), 0.5) if span_m is None
-            else _check_pos("span_m", span_m, "m", xhi - xlo))
+            else check_number("span_m", span_m, unit="m", low=0.0, high=xhi - xlo,
+                              low_open=True))
     vs = _speeds(speeds, "speeds")
-    a = _check_pos("accel", accel, "m/s^2", 100.0)
-    Ts = _check_pos("Ts", Ts, "s", 0.1)
+    a = check_number("accel", accel, unit="m/s^2", low=0.0, high=100.0, low_open=True)
+    Ts = check_number("Ts", Ts, unit="s", low=0.0, high=0.1, low_open=True)
     _check_plateaus(vs, a, span, "speeds", "m/s")
     x = _cycles(span, vs, a, Ts) + 0.5 * (xlo + xhi)
     n = x.size
@@ -373,14 +378,13 @@ def rotation_hold(machine: Machine, theta_max_rad: float | None = None, n_angles
     Experiment
     """
     cp = machine.control_params()
-    x_bar_m = _check_x_bar(machine, x_bar_m)
-    th_max = _default_theta_max(machine) if theta_max_rad is None else _check_pos(
-        "theta_max_rad", theta_max_rad, "rad", 0.3)
-    if isinstance(n_angles, bool) or not isinstance(n_angles, int) or n_angles < 3:
-        raise InputError("n_angles", n_angles, "an integer >= 3")
-    hold = _check_pos("hold_s", hold_s, "s", 100.0)
-    ramp = _check_pos("ramp_s", ramp_s, "s", 100.0)
-    Ts = _check_pos("Ts", Ts, "s", 0.1)
+    x_bar_m = _x_bar_in_travel(machine, x_bar_m)
+    th_max = _default_theta_max(machine) if theta_max_rad is None else check_number(
+        "theta_max_rad", theta_max_rad, unit="rad", low=0.0, high=0.3, low_open=True)
+    n_angles = check_int("n_angles", n_angles, low=3)
+    hold = check_number("hold_s", hold_s, unit="s", low=0.0, high=100.0, low_open=True)
+    ramp = check_number("ramp_s", ramp_s, unit="s", low=0.0, high=100.0, low_open=True)
+    Ts = check_number("Ts", Ts, unit="s", low=0.0, high=0.1, low_open=True)
     levels = np.linspace(-th_max, th_max, n_angles)
     order = np.argsort(np.abs(levels) + 1e-9 * levels)[::-1]  # large first, alternating sign
     targets = [0.0, *levels[order], 0.0]
@@ -397,8 +401,8 @@ def rotation_hold(machine: Machine, theta_max_rad: float | None = None, n_angles
                       dict(theta_max_rad=th_max, n_angles=n_angles, hold_s=hold, ramp_s=ramp))
 
 
-def rotation_motion(machine: Machine, rates=(0.1, 0.2, 0.4), accel: float = 4.0,
-                    theta_max_rad: float | None = None, x_bar_m: float = 0.0,
+def rotation_motion(machine: Machine, rates: Iterable[float] = (0.1, 0.2, 0.4),
+                    accel: float = 4.0, theta_max_rad: float | None = None, x_bar_m: float = 0.0,
                     Ts: float = 1e-3) -> Experiment:
     """Beam rotated back and forth at constant rates and accelerations (Garcia sec. 2.4, G(20)).
 
@@ -422,12 +426,12 @@ def rotation_motion(machine: Machine, rates=(0.1, 0.2, 0.4), accel: float = 4.0,
     Experiment
     """
     cp = machine.control_params()
-    x_bar_m = _check_x_bar(machine, x_bar_m)
-    th_max = _default_theta_max(machine) if theta_max_rad is None else _check_pos(
-        "theta_max_rad", theta_max_rad, "rad", 0.3)
+    x_bar_m = _x_bar_in_travel(machine, x_bar_m)
+    th_max = _default_theta_max(machine) if theta_max_rad is None else check_number(
+        "theta_max_rad", theta_max_rad, unit="rad", low=0.0, high=0.3, low_open=True)
     rs = _speeds(rates, "rates")
-    a = _check_pos("accel", accel, "rad/s^2", 1e4)
-    Ts = _check_pos("Ts", Ts, "s", 0.1)
+    a = check_number("accel", accel, unit="rad/s^2", low=0.0, high=1e4, low_open=True)
+    Ts = check_number("Ts", Ts, unit="s", low=0.0, high=0.1, low_open=True)
     _check_plateaus(rs, a, 2 * th_max, "rates", "rad/s")
     th = _cycles(2 * th_max, rs, a, Ts)
     n = th.size
@@ -460,8 +464,8 @@ class ServoSettings:
     damping: float = 0.8
 
 
-def simulate(experiment: Experiment, machine: Machine, options=None, nominal: Machine | None = None,
-             servo: ServoSettings | None = None) -> dict:
+def simulate(experiment: Experiment, machine: Machine, options: PlantOptions | None = None,
+             nominal: Machine | None = None, servo: ServoSettings | None = None) -> dict[str, Any]:
     """Run an experiment on the high-fidelity plant and return its log (what a machine records).
 
     Parameters
