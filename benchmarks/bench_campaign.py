@@ -21,12 +21,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from mpc_gantry.workflows.campaign import (
-    CampaignSettings,
-    Variation,
-    run_campaign,
-    write_json_atomic,
-)
+from mpc_gantry.fileio import write_json_atomic
+from mpc_gantry.workflows.campaign import CampaignSettings, Variation, run_campaign
 
 HERE = Path(__file__).resolve().parent
 DEFAULT_SCENARIO = str(HERE.parent / "tests" / "data" / "yuan2019_circle_7seg.toml")
@@ -40,7 +36,7 @@ def _once(scenario: str, st: CampaignSettings, cache: str, name: str | None = No
     with tempfile.TemporaryDirectory() as d:
         c0 = time.process_time()
         t0 = time.perf_counter()
-        res = run_campaign(scenario, Path(d) / "c", st, cache_dir=cache, report=False)
+        res = run_campaign(scenario, Path(d) / "c", st, cache_dir=cache)
         dt = time.perf_counter() - t0
         if name:
             # parent CPU / wall: above 1 sequentially means threaded BLAS already uses 2 cores

@@ -14,23 +14,23 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mpc_gantry.cli.campaign import register
 from mpc_gantry.errors import InputError
 from mpc_gantry.machine.parameters import load_machine
-from mpc_gantry.sets.bank import design_key, get_pair
+from mpc_gantry.reports.campaign import write_campaign_report
+from mpc_gantry.sets import design_key, get_pair
 from mpc_gantry.workflows.campaign import (
     CampaignSettings,
     Fault,
     RunSpec,
     Variation,
-    build_run_path,
     envelope,
-    perturbed_machine,
-    register_cli,
     run_campaign,
-    run_one,
     sample_runs,
-    summarise,
 )
+from mpc_gantry.workflows.campaign_paths import build_run_path
+from mpc_gantry.workflows.campaign_run import perturbed_machine, run_one
+from mpc_gantry.workflows.campaign_summary import summarise
 from mpc_gantry.workflows.scenario import load_scenario
 
 SCEN = str(Path(__file__).parent / "data" / "yuan2019_circle_7seg.toml")
@@ -69,7 +69,7 @@ def noisy_seq(bank, tmp_path_factory):
 def test_nominal_laser_cutter_never_breaks_the_bound(bank, tmp_path):
     st = CampaignSettings(runs=5, seed=3, variation=Variation(paths=ALL_PATHS,
                                                               feed_fraction=(0.5, 1.0)))
-    res = run_campaign(SCEN, tmp_path, st, cache_dir=bank["cache"])
+    res = run_campaign(SCEN, tmp_path, st, cache_dir=bank["cache"], report=write_campaign_report)
     kinds = {r["spec"]["path_kind"] for r in res.records}
     assert len(kinds) >= 3  # the family is actually sampled
     for r in res.records:
@@ -88,7 +88,7 @@ def test_nominal_laser_cutter_never_breaks_the_bound(bank, tmp_path):
 def test_mismatch_beyond_w_is_flagged_and_attributed(bank, tmp_path):
     var = Variation(mass=0.6, force_constant=0.5, paths=("scenario",))
     res = run_campaign(SCEN, tmp_path, CampaignSettings(runs=2, seed=5, variation=var),
-                       cache_dir=bank["cache"])
+                       cache_dir=bank["cache"], report=write_campaign_report)
     s = res.summary()
     for r in res.records:
         assert r["max_utilisation"] > 1.0
@@ -106,7 +106,7 @@ def test_input_delay_breaks_the_bound_and_the_logs_say_why(bank, tmp_path):
     # one sample of input delay is outside what W budgets for: the loop loses the bound
     var = Variation(input_delay_steps=(1, 1), paths=("scenario",))
     res = run_campaign(SCEN, tmp_path, CampaignSettings(runs=1, seed=1, variation=var),
-                       cache_dir=bank["cache"])
+                       cache_dir=bank["cache"], report=write_campaign_report)
     r = res.records[0]
     assert r["outcome"] == "broke_bound"
     assert r["max_contour_error_m"] > r["bound_m"]
@@ -211,7 +211,7 @@ def test_fault_responses_are_logged(bank):
 @pytest.mark.parametrize("name", ["yuan2019_laser", "etel_hgantry"])
 def test_measurement_guard_ranges_hold_valid_readings(name):
     from mpc_gantry.machine.plant import GantryPlant, PlantOptions
-    from mpc_gantry.workflows.campaign import MeasurementGuard, measurement_ranges
+    from mpc_gantry.workflows.campaign_run import MeasurementGuard, measurement_ranges
 
     m = load_machine(name)
     cp = m.control_params()
@@ -310,7 +310,7 @@ def test_cli(bank, tmp_path):
 
     from mpc_gantry import cli
     parser = argparse.ArgumentParser()
-    register_cli(parser.add_subparsers())
+    register(parser.add_subparsers())
     out = tmp_path / "c"
     args = parser.parse_args(["campaign", SCEN, "--runs", "1", "--nominal", "--paths", "scenario",
                               "--out", str(out), "--cache", str(bank["cache"]), "--quiet"])

@@ -14,14 +14,9 @@ import pytest
 
 from mpc_gantry.errors import CacheError, NotCertifiableError
 from mpc_gantry.machine.parameters import load_machine
-from mpc_gantry.sets.bank import compute_pair, get_pair, load_pair, save_pair
-from mpc_gantry.workflows.certification import (
-    build_plant,
-    build_trajectory,
-    certify,
-    make_controller,
-    replace_tolerance,
-)
+from mpc_gantry.sets import compute_pair, get_pair, load_pair, save_pair
+from mpc_gantry.workflows.certification import certify, replace_tolerance
+from mpc_gantry.workflows.runs import build_plant, build_trajectory, make_controller
 from mpc_gantry.workflows.scenario import load_scenario
 from mpc_gantry.workflows.simulation import simulate
 

@@ -4,7 +4,7 @@ import numpy as np
 
 from mpc_gantry.control.baselines import IndependentAxisControl
 from mpc_gantry.machine.parameters import load_machine
-from mpc_gantry.workflows.certification import build_plant, build_trajectory
+from mpc_gantry.workflows.runs import build_plant, build_trajectory
 from mpc_gantry.workflows.scenario import load_scenario
 from mpc_gantry.workflows.simulation import simulate
 

@@ -16,6 +16,23 @@ from pathlib import Path
 from typing import Any
 
 from mpc_gantry.errors import InputError
+from mpc_gantry.machine.plant import PlantOptions
+from mpc_gantry.validation import check_int, check_number
+
+__all__ = [
+    "ALGORITHMS",
+    "PATH_KINDS",
+    "SCENARIO_DIR",
+    "FeedSpec",
+    "MPCSpec",
+    "PathSpec",
+    "PlantSpec",
+    "Scenario",
+    "SetSpec",
+    "ToleranceSpec",
+    "load_scenario",
+    "resolve_scenario_path",
+]
 
 SCENARIO_DIR = Path(__file__).resolve().parents[2] / "scenarios"
 
@@ -25,7 +42,16 @@ ALGORITHMS = ("grow", "rpi", "max")
 
 @dataclass(frozen=True)
 class PathSpec:
-    """Which path to cut. ``params`` go to the path builder of :mod:`mpc_gantry.motion.paths`."""
+    """Which path to cut.
+
+    Attributes
+    ----------
+    kind : str
+        One of :data:`PATH_KINDS`.
+    params : dict
+        Keyword arguments of the path builder of :mod:`mpc_gantry.motion.paths` (lengths in m),
+        or ``points`` (a list of ``[x, y]`` in m) for ``lines``.
+    """
 
     kind: str
     params: dict = field(default_factory=dict)
@@ -33,8 +59,21 @@ class PathSpec:
 
 @dataclass(frozen=True)
 class FeedSpec:
-    """Per-axis feed limits: ``v_max`` [m/s], ``a_max`` [m/s^2], optional ``jerk_time`` [s],
-    optional path-speed limit ``v_path`` [m/s] and tangential acceleration ``a_path`` [m/s^2]."""
+    """Feed limits of the reference.
+
+    Attributes
+    ----------
+    v_max : (float, float)
+        Per-axis velocity limits (head x, beam y) [m/s].
+    a_max : (float, float)
+        Per-axis acceleration limits [m/s^2].
+    jerk_time : float or None
+        Time for the beam acceleration to rise from 0 to ``a_max`` [s]; None: no jerk limit.
+    v_path : float or None
+        Limit on the speed along the path [m/s].
+    a_path : float or None
+        Limit on the tangential acceleration [m/s^2].
+    """
 
     v_max: tuple[float, float]
     a_max: tuple[float, float]
@@ -45,10 +84,17 @@ class FeedSpec:
 
 @dataclass(frozen=True)
 class ToleranceSpec:
-    """Contour tolerance ``eps_c`` and its split ``eps_x + eps_y <= eps_c`` [m].
+    """Contour tolerance ``eps_c`` and its split ``eps_x + eps_y <= eps_c`` (docs/theory.md §4).
 
-    ``theta_max`` [rad] is the paper's hand-picked Remark-1 angle, kept for comparison; the
-    toolbox certifies the angle bound of its own beam set.
+    Attributes
+    ----------
+    eps_c : float
+        Contour tolerance [m].
+    eps_x, eps_y : float
+        Per-axis tolerances [m].
+    theta_max : float or None
+        The paper's hand-picked Remark-1 angle [rad], kept for comparison; the toolbox certifies
+        the angle bound of its own beam set.
     """
 
     eps_c: float
@@ -95,7 +141,19 @@ class SetSpec:
 
 @dataclass(frozen=True)
 class MPCSpec:
-    """MPC settings: horizon and the weights of Y(22)/Y(24) in SI units (1/m^2, 1/A^2)."""
+    """MPC settings: horizon and the weights of Y(22)/Y(24) in SI units.
+
+    Attributes
+    ----------
+    horizon : int
+        Prediction horizon [samples].
+    Q_x, Q_y : float
+        Weights on the tracking errors of the head and beam axes [1/m^2].
+    R_x, R_y : float
+        Weights on the input currents [1/A^2].
+    constrained : bool
+        Constrain the first step to the invariant sets (False: the comparison MPC).
+    """
 
     horizon: int = 10
     Q_x: float = 1e5
@@ -107,7 +165,23 @@ class MPCSpec:
 
 @dataclass(frozen=True)
 class PlantSpec:
-    """Plant options (see :class:`mpc_gantry.machine.plant.PlantOptions`)."""
+    """Plant options of a scenario (see :class:`mpc_gantry.machine.plant.PlantOptions`).
+
+    Attributes
+    ----------
+    saturate : bool
+        Clip each input current to the machine's limit.
+    quantise : bool
+        Round encoder readings to the encoder resolution.
+    noise_std_m : float
+        Encoder noise standard deviation [m].
+    input_delay_steps : int
+        Input delay [samples].
+    substeps : int or None
+        RK4 steps per sample; None lets the plant choose.
+    seed : int
+        Seed of the encoder noise.
+    """
 
     saturate: bool = True
     quantise: bool = True
@@ -116,10 +190,51 @@ class PlantSpec:
     substeps: int | None = None
     seed: int = 0
 
+    def to_options(self, **overrides: Any) -> PlantOptions:
+        """The :class:`~mpc_gantry.machine.plant.PlantOptions` this spec describes.
+
+        Parameters
+        ----------
+        **overrides
+            Fields of ``PlantOptions`` that replace the spec's (a campaign run samples its own
+            ``quantise``, ``noise_std_m`` [m], ``input_delay_steps`` and ``seed``); the fields the
+            spec does not set keep the ``PlantOptions`` defaults.
+
+        Returns
+        -------
+        PlantOptions
+
+        Raises
+        ------
+        TypeError
+            An override that is not a field of ``PlantOptions``.
+        """
+        return PlantOptions(**{**asdict(self), **overrides})
+
 
 @dataclass(frozen=True)
 class Scenario:
-    """A validated experiment description."""
+    """A validated experiment description.
+
+    Attributes
+    ----------
+    name : str
+    description : str
+    machine : str
+        Machine name or file (:func:`mpc_gantry.machine.parameters.load_machine`).
+    Ts : float
+        Sampling period [s].
+    path : PathSpec
+    feed : FeedSpec
+    tolerance : ToleranceSpec
+    sets : SetSpec
+    mpc : MPCSpec
+    plant : PlantSpec
+    source_file : str
+        The file it was read from (not part of its hash).
+    paper_result : dict
+        The published figures, for comparison in the report.
+    """
 
     name: str
     description: str
@@ -141,7 +256,18 @@ class Scenario:
         return d
 
     def hash(self, *parts: Any) -> str:
-        """SHA-256 of the scenario content and any extra parts (e.g. machine data)."""
+        """SHA-256 of the scenario content and any extra parts.
+
+        Parameters
+        ----------
+        *parts
+            Further JSON-able data hashed with it (e.g. machine data).
+
+        Returns
+        -------
+        str
+            Hex digest.
+        """
         blob = json.dumps([self.to_dict(), *parts], sort_keys=True, default=str).encode()
         return hashlib.sha256(blob).hexdigest()
 
@@ -169,32 +295,26 @@ class _Reader:
             return default
         return self.data[key]
 
-    def number(self, key, default=..., lo=None, hi=None, lo_open=False, unit=""):
+    def number(self, key: str, default: Any = ..., lo: float | None = None,
+               hi: float | None = None, lo_open: bool = False, unit: str = "") -> Any:
+        """A finite number in ``[lo, hi]`` (``(lo, hi]`` if ``lo_open``), as a float; None when
+        the field is absent and the default is None."""
         v = self.get(key, default)
         if v is None and default is None:
             return None
-        allowed = f"a number{' in ' + unit if unit else ''}"
-        if lo is not None or hi is not None:
-            lo_s = "(" if lo_open else "["
-            lo_v = lo if lo is not None else "-inf"
-            hi_v = hi if hi is not None else "inf"
-            allowed += f" in {lo_s}{lo_v}, {hi_v}]"
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise InputError(self._f(key), v, allowed, self.source)
-        if lo is not None and (v < lo or (lo_open and v == lo)):
-            raise InputError(self._f(key), v, allowed, self.source)
-        if hi is not None and v > hi:
-            raise InputError(self._f(key), v, allowed, self.source)
-        return float(v)
+        return check_number(self._f(key), v, unit=unit,
+                            low=-math.inf if lo is None else lo,
+                            high=math.inf if hi is None else hi,
+                            low_open=lo_open, source=self.source)
 
-    def integer(self, key, default=..., lo=None, hi=None):
+    def integer(self, key: str, default: Any = ..., lo: int | None = None,
+                hi: int | None = None) -> int:
+        """An integer in ``[lo, hi]`` (a TOML integer: ``2.0`` is not one)."""
         v = self.get(key, default)
-        allowed = f"an integer in [{lo}, {hi}]"
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise InputError(self._f(key), v, allowed, self.source)
-        if (lo is not None and v < lo) or (hi is not None and v > hi):
-            raise InputError(self._f(key), v, allowed, self.source)
-        return int(v)
+        if isinstance(v, int):  # check_int refuses a bool
+            return check_int(self._f(key), v, low=lo, high=hi, source=self.source)
+        # a float (inf and nan included) is refused here, before check_int converts it
+        raise InputError(self._f(key), v, f"an integer in [{lo}, {hi}]", self.source)
 
     def boolean(self, key, default=...):
         v = self.get(key, default)
@@ -240,7 +360,22 @@ class _Reader:
 
 
 def resolve_scenario_path(name_or_path: str | Path) -> Path:
-    """A scenario by file path or by bare name in ``scenarios/``."""
+    """A scenario by file path or by bare name in ``scenarios/``.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        A ``.toml`` file, or the name of a shipped scenario.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    InputError
+        Neither; the message lists the shipped scenarios.
+    """
     p = Path(name_or_path)
     if p.suffix == ".toml" and p.exists():
         return p

@@ -10,11 +10,21 @@ reports (set membership, residual utilisation, segment, solve times and statuses
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mpc_gantry.control.interface import Feedback
+from mpc_gantry.control.interface import Controller, Feedback
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from mpc_gantry.machine.parameters import Machine
+    from mpc_gantry.motion.reference import Trajectory
+
+__all__ = ["SimulationResult", "feedback_from", "initial_state", "simulate"]
 
 
 @dataclass
@@ -55,10 +65,10 @@ class SimulationResult:
     e_x: np.ndarray
     e_y: np.ndarray
     contour: np.ndarray
-    log: dict = field(default_factory=dict)
-    events: list = field(default_factory=list)
+    log: dict[str, Any] = field(default_factory=dict)
+    events: list[str] = field(default_factory=list)
 
-    def summary(self) -> dict:
+    def summary(self) -> dict[str, float]:
         """Worst-case figures of the run."""
         out = {
             "max_abs_ex_m": float(np.max(np.abs(self.e_x))),
@@ -75,8 +85,14 @@ class SimulationResult:
         returned as ``2 sin(theta)`` so callers multiply by ``L``."""
         return 2.0 * np.sin(self.q[:, 2])
 
-    def plot(self, path=None):
-        """Tracking and contour errors over time (matplotlib figure)."""
+    def plot(self, path: str | None = None) -> Figure:
+        """Tracking and contour errors over time (matplotlib figure).
+
+        Parameters
+        ----------
+        path : str, optional
+            Also save the figure there.
+        """
         import matplotlib.pyplot as plt
 
         fig, ax = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
@@ -93,8 +109,24 @@ class SimulationResult:
         return fig
 
 
-def feedback_from(plant, meas, k: int, L: float) -> Feedback:
-    """Build the controller's feedback from a plant measurement (encoders) and true velocities."""
+def feedback_from(plant: Any, meas: Any, k: int, L: float) -> Feedback:
+    """Build the controller's feedback from a plant measurement (encoders) and true velocities.
+
+    Parameters
+    ----------
+    plant : GantryPlant
+        Source of the true velocities ``qd``.
+    meas : Measurement
+        Encoder readings ``x_m``, ``y_1``, ``y_2`` [m].
+    k : int
+        Sample index.
+    L : float
+        Half distance between the drives [m] (the beam angle is ``asin((y_2 - y_1) / 2L)``).
+
+    Returns
+    -------
+    Feedback
+    """
     y1, y2 = float(meas.y_1), float(meas.y_2)
     s = max(-1.0, min(1.0, (y2 - y1) / (2.0 * L)))
     qd = plant.qd
@@ -111,19 +143,38 @@ def feedback_from(plant, meas, k: int, L: float) -> Feedback:
     )
 
 
-def initial_state(traj, d: float) -> np.ndarray:
-    """Plant at rest with the tool point on the first reference sample: ``(x_m, y_N, theta)``."""
+def initial_state(traj: Trajectory, d: float) -> np.ndarray:
+    """Plant at rest with the tool point on the first reference sample: ``(x_m, y_N, theta)``.
+
+    Parameters
+    ----------
+    traj : Trajectory
+    d : float
+        Head offset from the beam centre line [m] (``y_N = y + d`` for the tool point ``y``).
+
+    Returns
+    -------
+    ndarray (3,)
+        Positions [m, m, rad].
+    """
     x0, y0 = traj.p[0]
     return np.array([x0, y0 + d, 0.0])
 
 
-def simulate(plant, controller, traj, machine, progress=None) -> SimulationResult:
+def simulate(
+    plant: Any,
+    controller: Controller,
+    traj: Trajectory,
+    machine: Machine,
+    progress: Callable[[int, int], None] | None = None,
+) -> SimulationResult:
     """Run ``controller`` on ``plant`` along ``traj``.
 
     Parameters
     ----------
     plant : GantryPlant
-        High-fidelity plant (its options set quantisation, noise, delay, saturation).
+        High-fidelity plant (its options set quantisation, noise, delay, saturation), or a
+        wrapper with its interface (a campaign's measurement guard).
     controller : Controller
     traj : Trajectory
         Reference trajectory sampled at the plant's ``Ts``.
@@ -144,7 +195,7 @@ def simulate(plant, controller, traj, machine, progress=None) -> SimulationResul
     u_cmd = np.zeros((K, 3))
     u_app = np.zeros((K, 3))
     tool = np.zeros((K + 1, 2))
-    logs: dict[str, list] = {}
+    logs: dict[str, list[Any]] = {}
     events: list[str] = []
     meas = plant.measure()
     fb = feedback_from(plant, meas, 0, cp.L)
@@ -173,7 +224,7 @@ def simulate(plant, controller, traj, machine, progress=None) -> SimulationResul
     e_x = p_ref[:, 0] - tool[:, 0]
     e_y = p_ref[:, 1] - tool[:, 1]
     contour = np.asarray(traj.path.distance(tool), float)
-    log = {}
+    log: dict[str, Any] = {}
     for key, vals in logs.items():
         try:
             log[key] = np.asarray(vals)

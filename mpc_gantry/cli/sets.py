@@ -1,0 +1,75 @@
+"""The ``sets`` subcommand: ``sets build`` computes, verifies and stores the set bank of a
+scenario; ``sets verify`` re-verifies every certificate of a bank from the files alone."""
+
+from __future__ import annotations
+
+import argparse
+
+from mpc_gantry.cli.exit_codes import EXIT_FAIL, EXIT_OK
+from mpc_gantry.cli.progress import Progress
+from mpc_gantry.errors import CacheError
+
+__all__ = ["register"]
+
+
+def _cmd_sets_build(args: argparse.Namespace) -> int:
+    # the API is imported when the subcommand runs, so that ``mpc-gantry --help`` stays fast
+    from mpc_gantry.machine.parameters import load_machine
+    from mpc_gantry.sets import compute_pair, save_pair
+    from mpc_gantry.workflows.scenario import load_scenario
+
+    sc = load_scenario(args.scenario)
+    machine = load_machine(sc.machine)
+    prog = Progress(args.quiet)
+    pair = compute_pair(sc, machine, progress=prog)
+    prog.done()
+    save_pair(pair, args.out, sc, machine)
+    b = pair.bounds
+    print(f"wrote {1 + len(pair.beam.problem.models)} certificates to {args.out}")
+    print(f"head set: {pair.head.n_facets} facets, verified={pair.head.verification['passed']}")
+    print(f"beam set: {pair.beam.n_facets} facets, verified={pair.beam.verification['passed']} "
+          f"for {len(pair.beam.problem.models)} segment models")
+    print(f"certified |e_x| <= {b.ex * 1e3:.4g} mm, |e_y| <= {b.ey * 1e3:.4g} mm, "
+          f"contour <= {b.euclidean * 1e3:.4g} mm (Euclidean), {b.lemma1 * 1e3:.4g} mm (Lemma 1)")
+    return EXIT_OK
+
+
+def _cmd_sets_verify(args: argparse.Namespace) -> int:
+    from invariant_sets.certificate import CertificateError, check_certificate, read_bank
+    from mpc_gantry.sets import REBUILD_COMMAND
+
+    try:
+        bank = read_bank(args.dir, rebuild_hint=REBUILD_COMMAND)
+    except CertificateError as exc:
+        raise CacheError(str(exc)) from None
+    ok = True
+    for cert in bank.certificates:
+        res = check_certificate(cert.path, rebuild_hint=REBUILD_COMMAND)
+        ok &= bool(res.passed)
+        print(f"{cert.path.name}: {'PASS' if res.passed else 'FAIL'} "
+              f"(worst margin {res.worst_margin:.3g}, {res.n_vertices} vertices, {res.n_lps} LPs)")
+    sw = bank.manifest.get("bank_metadata", {}).get("switching", {})
+    if sw:
+        print(f"switching: {sw.get('method')}: verified={sw.get('verified')}")
+        ok &= bool(sw.get("verified"))
+    print("all sets verified" if ok else "VERIFICATION FAILED")
+    return EXIT_OK if ok else EXIT_FAIL
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add ``sets build SCENARIO --out DIR`` and ``sets verify DIR``.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        What ``ArgumentParser.add_subparsers`` returned; each subcommand sets ``func``.
+    """
+    sets = subparsers.add_parser("sets", help="build or verify an invariant-set bank")
+    ss = sets.add_subparsers(dest="sets_cmd", required=True)
+    b = ss.add_parser("build", help="compute, verify and store the set bank of a scenario")
+    b.add_argument("scenario", help="scenario name (scenarios/NAME.toml) or path to a .toml")
+    b.add_argument("--out", required=True, help="bank directory to write")
+    b.set_defaults(func=_cmd_sets_build)
+    v = ss.add_parser("verify", help="re-verify every certificate of a bank from the files alone")
+    v.add_argument("dir", help="bank directory (with manifest.json)")
+    v.set_defaults(func=_cmd_sets_verify)
