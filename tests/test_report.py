@@ -25,6 +25,7 @@ import pytest
 
 from mpc_gantry.errors import InputError
 from mpc_gantry.reports import certification as report
+from mpc_gantry.reports import certification_plots
 from mpc_gantry.workflows.certification import (
     SUMMARY_SCHEMA_VERSION,
     certify,
@@ -36,8 +37,8 @@ from mpc_gantry.workflows.scenario import load_scenario
 DATA = Path(__file__).parent / "data"
 SCENARIO = DATA / "report_circle_small.toml"
 
-# DESIGN section 11: the keys every summary.json has
-DESIGN_KEYS = {
+# the keys every summary.json has (docs/theory.md §9)
+REQUIRED_KEYS = {
     "schema_version": None,
     "scenario": None,
     "machine": None,
@@ -66,7 +67,7 @@ def written(cert, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def plots(cert):
-    return report.make_plots(cert)
+    return certification_plots.make_plots(cert)
 
 
 def _use_cached_plots(mp, cert, plots) -> None:
@@ -83,13 +84,13 @@ def _use_cached_plots(mp, cert, plots) -> None:
 # ---- summary.json ------------------------------------------------------------------------------
 
 
-def test_summary_validates_and_has_design_keys(cert, written):
+def test_summary_validates_and_has_the_required_keys(cert, written):
     out, html_path, json_path = written
     assert html_path == out / "report.html" and json_path == out / "summary.json"
     d = json.loads(json_path.read_text())
     report.validate_summary(d)
     assert d["schema_version"] == SUMMARY_SCHEMA_VERSION
-    for key, sub in DESIGN_KEYS.items():
+    for key, sub in REQUIRED_KEYS.items():
         assert key in d, key
         for s in sub or ():
             assert s in d[key], f"{key}.{s}"
@@ -341,7 +342,7 @@ def test_failed_write_leaves_previous_report_untouched(cert, plots, tmp_path, mo
     def boom(c):
         raise RuntimeError("plot failed")
 
-    monkeypatch.setattr(report, "_plot_theta", boom)
+    monkeypatch.setattr(certification_plots, "_plot_theta", boom)
     with pytest.raises(RuntimeError, match="plot failed"):
         report.write_report(cert, out)
     assert _snapshot(out) == before
@@ -437,7 +438,7 @@ def test_support_points_of_a_cube_projection():
     A = np.vstack([Q.T, -Q.T])  # cube {Q' z in [-1, 1]^3}
     b = np.ones(6)
     M = np.array([[1.0, 0, 0], [0, 1.0, 0]])
-    pts = report._support_points(A, b, M, n_dir=180)
+    pts = certification_plots.support_points(A, b, M, n_dir=180)
     verts = np.array([M @ Q @ np.array(s) for s in product((-1, 1), repeat=3)])
     hull = verts[ConvexHull(verts).vertices]
     for p in pts:  # every support point is a hull vertex
@@ -456,7 +457,7 @@ def test_signed_deviation_on_a_circle():
     dr = 1e-4 * np.sin(3 * phi)  # known radial offsets
     tool = np.column_stack([(rho + dr) * np.cos(phi), (rho + dr) * np.sin(phi)])
     s_ref = rho * phi + 2e-4  # reference slightly ahead of the foot point
-    foot, dev, nrm = report._signed_deviation(path, tool, s_ref)
+    foot, dev, nrm = certification_plots.signed_deviation(path, tool, s_ref)
     # counter-clockwise travel: the left normal points inwards, so outward offsets are negative
     np.testing.assert_allclose(dev, -dr, atol=1e-12)
     np.testing.assert_allclose(np.hypot(foot[:, 0], foot[:, 1]), rho, atol=1e-9)
@@ -479,14 +480,14 @@ def test_plotted_states_are_the_sets_coordinates(cert):
     set (an independent check of the coordinate mapping the plots use)."""
     cp = cert.machine.control_params()
     q_um = cp.encoder_m / 1e-6
-    zx, zy = report._reduced_trajectories(cert)
+    zx, zy = certification_plots.reduced_trajectories(cert)
     # measured minus true: positions round to q (y_N averages two encoders), theta to q / 2L
     delta_x = np.array([q_um / 2, 0.0, 0.0])
     delta_y = np.array([q_um / 2, q_um / (2 * cp.L), 0.0, 0.0, 0.0])
     log = cert.result.log
     for ax, z, delta, key in ((cert.pair.head, zx, delta_x, "in_set_x"),
                               (cert.pair.beam, zy, delta_y, "in_set_y")):
-        A, b = report._axis_polytope(ax)
+        A, b = certification_plots.axis_polytope(ax)
         slack = np.abs(A) @ delta + 1e-9 * np.maximum(1.0, np.abs(b))
         # the steps at which the controller found the measured state in its set
         inside = np.asarray(log[key], bool)

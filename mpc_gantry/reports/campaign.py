@@ -1,21 +1,32 @@
 """Campaign report: ``summary.json`` and a self-contained ``report.html`` (base64 PNG plots).
 
-Computation lives in :mod:`mpc_gantry.workflows.campaign` (:func:`~mpc_gantry.workflows.campaign.summarise`); this
-module only renders. Both files are written atomically (temp file in the same directory, fsync,
-``os.replace``).
+Computation lives in :mod:`mpc_gantry.workflows.campaign`
+(:func:`~mpc_gantry.workflows.campaign.summarise`); this module only renders. Both files are
+written atomically, each on its own (:func:`mpc_gantry.fileio.write_atomic`: temp file in the same
+directory, fsync, ``os.replace``); a campaign directory also holds the run logs, so it is not
+replaced as a whole.
+
+Public API: :data:`COVERAGE`, :func:`render_campaign_html`, :func:`write_campaign_report`.
 """
 
 from __future__ import annotations
 
-import base64
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mpc_gantry.fileio import write_atomic
-from mpc_gantry.reports.certification import _e, _jsonable, _new_figure, _num, _png, _table
+from mpc_gantry.fileio import write_atomic, write_json_atomic
+from mpc_gantry.reports.html import escape, fmt_num, page, table
+from mpc_gantry.reports.plots import figure_png, new_figure, png_data_uri
 
+if TYPE_CHECKING:
+    from mpc_gantry.workflows.campaign import CampaignResult
+
+__all__ = ["COVERAGE", "render_campaign_html", "write_campaign_report"]
+
+#: What the campaign's guarantee covers, stated in the report and in ``summary.json``.
 COVERAGE = (
     "The guarantee covers a run when (a) its path lies inside the certified envelope (the "
     "scenario's per-axis feed limits, which every generated trajectory obeys by construction, and "
@@ -35,21 +46,17 @@ td.num{text-align:right;font-family:monospace}.ok{color:#070}.bad{color:#b00;fon
 .box{border:2px solid #888;padding:.6em 1em;margin:1em 0}img{max-width:100%}"""
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-    write_atomic(path, data)
-
-
-def _counted(records: list) -> list:
+def _counted(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return [r for r in records if r.get("outcome") in ("certified", "held_uncovered",
                                                        "broke_bound")]
 
 
-def _plot_ratio(records: list) -> bytes | None:
+def _plot_ratio(records: list[dict[str, Any]]) -> bytes | None:
     rs = [r for r in _counted(records) if r.get("ratio_to_bound") is not None
           and math.isfinite(r["ratio_to_bound"])]
     if not rs:
         return None
-    fig = _new_figure(7.5, 3.4)
+    fig = new_figure(7.5, 3.4)
     ax = fig.add_subplot(1, 2, 1)
     from matplotlib.ticker import MaxNLocator
 
@@ -57,7 +64,8 @@ def _plot_ratio(records: list) -> bytes | None:
     nb = min(30, max(5, len(ratio) // 2))
     if ratio.max() > 10 and ratio.min() > 0 and ratio.max() > 1.01 * ratio.min():
         # broken runs can be orders of magnitude over the bound: log bins keep both visible
-        ax.hist(ratio, bins=np.geomspace(ratio.min(), ratio.max(), nb + 1), color="#4878a8")
+        ax.hist(ratio, bins=np.geomspace(ratio.min(), ratio.max(), nb + 1).tolist(),
+                color="#4878a8")
         ax.set_xscale("log")
     else:
         ax.hist(ratio, bins=nb, color="#4878a8")
@@ -79,89 +87,105 @@ def _plot_ratio(records: list) -> bytes | None:
         ax2.set_xscale("log")
     if ratio.max() > 10 and ratio.min() > 0:
         ax2.set_yscale("log")
-    return _png(fig)
+    return figure_png(fig)
 
 
-def render_campaign_html(manifest: dict, summary: dict, records: list) -> str:
-    """The report page (self-contained)."""
+def render_campaign_html(manifest: dict[str, Any], summary: dict[str, Any],
+                         records: list[dict[str, Any]]) -> str:
+    """The report page, self-contained.
+
+    Parameters
+    ----------
+    manifest : dict
+        The campaign's ``manifest.json`` (machine, set bank, envelope, settings).
+    summary : dict
+        :meth:`CampaignResult.summary() <mpc_gantry.workflows.campaign.CampaignResult.summary>`.
+    records : list of dict
+        One record per run.
+
+    Returns
+    -------
+    str
+    """
     s = summary
     broke = s["outcomes"]["broke_bound"]
     verdict = ("no counted run broke the certified bound" if broke == 0
                else f"{broke} run(s) broke the certified bound")
     rate = s["pass_rate"]
-    parts = [f"<h1>Robustness campaign: {_e(s['scenario'])}</h1>",
-             f'<div class="box"><b>{_e(verdict)}</b>; pass rate '
+    parts = [f"<h1>Robustness campaign: {escape(s['scenario'])}</h1>",
+             f'<div class="box"><b>{escape(verdict)}</b>; pass rate '
              f"{'n/a' if rate is None else f'{rate:.1%}'} of {s['counted']} counted runs "
              f"({s['finished']}/{s['runs']} finished). Certified bound of the scenario path "
-             f"{_num(manifest.get('bound_m'), 1e3)} mm.</div>"]
+             f"{fmt_num(manifest.get('bound_m'), 1e3)} mm.</div>"]
     env = manifest["envelope"]
-    parts.append("<h2>Setup</h2>" + _table(None, [
-        ["machine (nominal, sets)", _e(manifest["machine"])],
-        ["design key", _e(manifest["design_key"][:16])],
-        ["set bank", _e(manifest["bank_origin"])],
-        ["head range of the beam sets [m]", _e(env["x_range_m"])],
-        ["feed limits v_max [m/s], a_max [m/s^2]", _e(f"{env['v_max_mps']}, {env['a_max_mps2']}")],
-        ["W head [m/s^2]", _e(manifest["w_head_m_s2"])],
-        ["W beam [N, N m]", _e(manifest["w_beam_N_Nm"])],
-        ["variation", _e(manifest["settings"]["variation"])],
-        ["root seed", _e(manifest["settings"]["seed"])],
+    parts.append("<h2>Setup</h2>" + table(None, [
+        ["machine (nominal, sets)", escape(manifest["machine"])],
+        ["design key", escape(manifest["design_key"][:16])],
+        ["set bank", escape(manifest["bank_origin"])],
+        ["head range of the beam sets [m]", escape(env["x_range_m"])],
+        ["feed limits v_max [m/s], a_max [m/s^2]",
+         escape(f"{env['v_max_mps']}, {env['a_max_mps2']}")],
+        ["W head [m/s^2]", escape(manifest["w_head_m_s2"])],
+        ["W beam [N, N m]", escape(manifest["w_beam_N_Nm"])],
+        ["variation", escape(manifest["settings"]["variation"])],
+        ["root seed", escape(manifest["settings"]["seed"])],
     ]))
-    parts.append("<h2>Outcomes</h2>" + _table(
-        ["outcome", "runs"], [[_e(k), str(v)] for k, v in s["outcomes"].items()], (1,)))
+    parts.append("<h2>Outcomes</h2>" + table(
+        ["outcome", "runs"], [[escape(k), str(v)] for k, v in s["outcomes"].items()], (1,)))
     if s["causes"]:
-        parts.append("<h3>Causes the logs show (uncovered, broken and error runs)</h3>" + _table(
-            ["cause", "runs"], [[_e(k), str(v)] for k, v in s["causes"].items()], (1,)))
+        parts.append("<h3>Causes the logs show (uncovered, broken and error runs)</h3>" + table(
+            ["cause", "runs"], [[escape(k), str(v)] for k, v in s["causes"].items()], (1,)))
     rb = s["ratio_to_bound"]
-    parts.append("<h2>Worst contour error against the bound</h2>" + _table(
-        ["median", "p90", "p99", "max"], [[_num(rb[k]) for k in ("median", "p90", "p99", "max")]],
+    parts.append("<h2>Worst contour error against the bound</h2>" + table(
+        ["median", "p90", "p99", "max"],
+        [[fmt_num(rb[k]) for k in ("median", "p90", "p99", "max")]],
         (0, 1, 2, 3)))
     png = _plot_ratio(records)
     if png:
-        b64 = base64.b64encode(png).decode()
-        parts.append(f'<img alt="error/bound distribution" src="data:image/png;base64,{b64}">')
+        parts.append(f'<img alt="error/bound distribution" src="{png_data_uri(png)}">')
     if s["broken_runs"]:
-        parts.append("<h2>Runs that broke the bound</h2>" + _table(
+        parts.append("<h2>Runs that broke the bound</h2>" + table(
             ["run", "worst error [mm]", "bound [mm]", "first step over", "causes (first step)"],
-            [[str(b["index"]), _num(b["max_contour_error_m"], 1e3), _num(b["bound_m"], 1e3),
-              _e(b["first_violation_step"]), _e(b["causes"])] for b in s["broken_runs"]],
+            [[str(b["index"]), fmt_num(b["max_contour_error_m"], 1e3), fmt_num(b["bound_m"], 1e3),
+              escape(b["first_violation_step"]), escape(b["causes"])] for b in s["broken_runs"]],
             (0, 1, 2, 3)))
     rows = []
     for r in records:
         sp = r.get("spec", {})
-        rows.append([str(r["index"]), _e(r.get("outcome")), _e(sp.get("path_kind")),
-                     _num(sp.get("feed_mps")), _num(r.get("max_contour_error_m"), 1e3),
-                     _num(r.get("bound_m"), 1e3), _num(r.get("max_utilisation")),
+        rows.append([str(r["index"]), escape(r.get("outcome")), escape(sp.get("path_kind")),
+                     fmt_num(sp.get("feed_mps")), fmt_num(r.get("max_contour_error_m"), 1e3),
+                     fmt_num(r.get("bound_m"), 1e3), fmt_num(r.get("max_utilisation")),
                      str(r.get("recovery", "")), str(r.get("solver_failures", "")),
                      str(r.get("measurement_faults", "")),
-                     _e(r.get("error") or r.get("envelope", ""))])
-    parts.append("<h2>All runs</h2>" + _table(
+                     escape(r.get("error") or r.get("envelope", ""))])
+    parts.append("<h2>All runs</h2>" + table(
         ["run", "outcome", "path", "feed [m/s]", "worst [mm]", "bound [mm]", "max util W",
          "recovery", "solver fail", "meas. faults", "note"], rows, (0, 3, 4, 5, 6, 7, 8, 9)))
     if s["log"]:
-        parts.append("<h2>Campaign log</h2><ul>" + "".join(f"<li>{_e(x)}</li>" for x in s["log"])
-                     + "</ul>")
-    parts.append(f"<h2>What the guarantee covers</h2><p>{_e(COVERAGE)}</p>")
-    body = "\n".join(parts)
-    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>campaign "
-            f"{_e(s['scenario'])}</title><style>{_CSS}</style></head><body>{body}</body></html>")
+        parts.append("<h2>Campaign log</h2><ul>"
+                     + "".join(f"<li>{escape(x)}</li>" for x in s["log"]) + "</ul>")
+    parts.append(f"<h2>What the guarantee covers</h2><p>{escape(COVERAGE)}</p>")
+    return page(f"campaign {s['scenario']}", "\n".join(parts), _CSS)
 
 
-def write_campaign_report(res) -> tuple[Path, Path]:
-    """Write ``summary.json`` and ``report.html`` of a :class:`~mpc_gantry.workflows.campaign.CampaignResult`.
+def write_campaign_report(res: CampaignResult) -> tuple[Path, Path]:
+    """Write ``summary.json`` and ``report.html`` of a campaign into its directory.
+
+    Parameters
+    ----------
+    res : CampaignResult
+        A finished :func:`mpc_gantry.workflows.campaign.run_campaign`; ``res.out_dir`` is created
+        if missing.
 
     Returns
     -------
-    (Path, Path)
-        The HTML and JSON paths.
+    html_path, json_path : Path
     """
-    import json
-
     out = Path(res.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = res.summary()
     summary["coverage"] = COVERAGE
-    js = out / "summary.json"
-    _write_atomic(js, json.dumps(_jsonable(summary), indent=1, allow_nan=False).encode())
-    html_path = out / "report.html"
-    _write_atomic(html_path, render_campaign_html(res.manifest, summary, res.records).encode())
+    js = write_json_atomic(out / "summary.json", summary, indent=1, sort_keys=False)
+    html_path = write_atomic(out / "report.html",
+                             render_campaign_html(res.manifest, summary, res.records))
     return html_path, js

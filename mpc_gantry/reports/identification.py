@@ -1,11 +1,15 @@
-"""The identification fit report: ``fit_report.html`` and ``fit.json``.
+"""The identification fit report: ``fit_report.html``, ``fit.json`` and ``machine.toml``.
 
-Same conventions as the certification report (:mod:`mpc_gantry.reports.certification`): self-contained HTML
-(inline CSS, base64 PNG plots), JSON without non-finite numbers, both files written into a
-temporary directory beside ``out_dir`` and moved into place together. Plots: measured vs fitted
-Bode magnitude and phase of every chirp (Yuan Figs. 2-3) with the fitted anti-resonance marked,
-the friction curves of the motion runs (force at constant speed vs speed), the regression
-residuals, and the validation on held-out logs (measured vs predicted forces, as Garcia Fig. 3).
+Same conventions as the certification report (:mod:`mpc_gantry.reports.certification`):
+self-contained HTML (inline CSS, base64 PNG plots), JSON without non-finite numbers, all files
+written into a temporary directory beside ``out_dir`` and moved into place together
+(:func:`mpc_gantry.fileio.replace_dir_atomic`). Plots: measured vs fitted Bode magnitude and phase
+of every chirp (Yuan Figs. 2-3) with the fitted anti-resonance marked, the friction curves of the
+motion runs (force at constant speed vs speed), the regression residuals, and the validation on
+held-out logs (measured vs predicted forces, as Garcia Fig. 3).
+
+Public API: :data:`FIT_FILES`, :func:`make_fit_plots`, :func:`render_fit_html`,
+:func:`write_fit_report`.
 """
 
 from __future__ import annotations
@@ -13,28 +17,42 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mpc_gantry.errors import InputError
-from mpc_gantry.fileio import replace_dir_atomic
-from mpc_gantry.reports.certification import Plot, _e, _jsonable, _new_figure, _png, _table
+from mpc_gantry.fileio import jsonable, replace_dir_atomic
+from mpc_gantry.reports.html import escape, page, table
+from mpc_gantry.reports.outdir import check_out_dir
+from mpc_gantry.reports.plots import Plot, figure_html, figure_png, new_figure
 
+if TYPE_CHECKING:
+    from mpc_gantry.commissioning.frequency import ChirpData
+    from mpc_gantry.commissioning.identification import IdentificationResult
+    from mpc_gantry.commissioning.regressions import RegressionFit
+
+__all__ = ["FIT_FILES", "make_fit_plots", "render_fit_html", "write_fit_report"]
+
+#: The files of a fit report directory (nothing else may be in it: it is replaced as a whole).
 FIT_FILES = ("fit_report.html", "fit.json", "machine.toml")
 
+_CSS = ("body{font-family:sans-serif;max-width:60em;margin:auto}table{border-collapse:collapse}"
+        "td,th{border:1px solid #ccc;padding:2px 6px}td.num{text-align:right}"
+        "img{max-width:100%}")
 
-def _plot_bode(res, dd) -> Plot:
-    from mpc_gantry.commissioning.identification import (
-        _discrete_position_frf,
-        _head_gains,
+
+def _plot_bode(res: IdentificationResult, dd: ChirpData) -> Plot:
+    from mpc_gantry.commissioning.frequency import (
         anti_resonance,
+        discrete_position_frf,
+        head_gains,
     )
 
     f = dd.freqs_hz
     w = 2j * np.pi * f
-    G = _discrete_position_frf(res.lumped, dd.log.x_bar_m, dd.drive, f, dd.log.Ts,
-                               *_head_gains(dd.log))
-    fig = _new_figure(7.5, 5.0)
+    G = discrete_position_frf(res.lumped, dd.log.x_bar_m, dd.drive, f, dd.log.Ts,
+                               *head_gains(dd.log))
+    fig = new_figure(7.5, 5.0)
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     ax1.semilogx(f, 20 * np.log10(np.abs(w * dd.frf_pos)), ".", ms=2, label="measured (H1)")
     ax1.semilogx(f, 20 * np.log10(np.abs(w * G)), "-", label="fitted full model (ZOH)")
@@ -54,13 +72,13 @@ def _plot_bode(res, dd) -> Plot:
            f"{dd.band_hz[1]:.3g} Hz; anti-resonance of the identified model with the head free "
            f"(as GantryPlant.frequency_response) {ar:.3f} Hz (dotted), resonance {res_hz:.3f} Hz"
            + ("; the measured response has the head servo-held (modelled in the fit)"
-              if _head_gains(dd.log)[0] > 0 else "")
+              if head_gains(dd.log)[0] > 0 else "")
            + f". File {Path(dd.log.source).name}.")
-    return Plot(f"bode-{dd.drive}-{dd.log.x_bar_m:g}", title, cap, _png(fig))
+    return Plot(f"bode-{dd.drive}-{dd.log.x_bar_m:g}", title, cap, figure_png(fig))
 
 
-def _plot_friction(fit, i: int) -> Plot:
-    fig = _new_figure()
+def _plot_friction(fit: RegressionFit, i: int) -> Plot:
+    fig = new_figure()
     ax = fig.subplots()
     coefs = ", ".join(f"{k} = {c:.4g} +- {fit.se[k]:.2g}" for k, c in fit.coef.items())
     if fit.friction is not None and fit.steady is not None and fit.steady.any():
@@ -85,21 +103,21 @@ def _plot_friction(fit, i: int) -> Plot:
         cap = f"{fit.experiment}: measured against fitted left-hand side; {coefs}"
     if ax.get_legend_handles_labels()[0]:
         ax.legend()
-    return Plot(f"{kind}-{i}-{fit.experiment}", title, cap, _png(fig))
+    return Plot(f"{kind}-{i}-{fit.experiment}", title, cap, figure_png(fig))
 
 
-def _plot_residuals(fit, i: int) -> Plot:
-    fig = _new_figure(7.5, 2.8)
+def _plot_residuals(fit: RegressionFit, i: int) -> Plot:
+    fig = new_figure(7.5, 2.8)
     ax = fig.subplots()
     ax.plot(fit.t, fit.measured - fit.fitted, ".", ms=1)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("residual [N or N m]")
     return Plot(f"residual-{i}-{fit.experiment}",
-                f"Residuals: {fit.name}", f"RMS {fit.rms:.3g}", _png(fig))
+                f"Residuals: {fit.name}", f"RMS {fit.rms:.3g}", figure_png(fig))
 
 
-def _plot_validation(v: dict) -> Plot:
-    fig = _new_figure(7.5, 4.5)
+def _plot_validation(v: dict[str, Any]) -> Plot:
+    fig = new_figure(7.5, 4.5)
     axes = fig.subplots(3, 1, sharex=True)
     for j, (ax, name) in enumerate(zip(axes, ("F_x", "F_1", "F_2"), strict=True)):
         ax.plot(v["t"], v["measured"][:, j], lw=0.8, label="measured")
@@ -111,11 +129,22 @@ def _plot_validation(v: dict) -> Plot:
     return Plot(f"validation-{Path(v['file']).name}", f"Validation on {Path(v['file']).name}",
                 f"Held-out {v['experiment']} log: measured forces vs the identified model's "
                 f"inverse dynamics along the measured motion; normalised RMS error {nr}.",
-                _png(fig))
+                figure_png(fig))
 
 
-def make_fit_plots(res) -> list[Plot]:
-    """All plots of the fit report."""
+def make_fit_plots(res: IdentificationResult) -> list[Plot]:
+    """All plots of the fit report: Bode plots of the chirps, friction curve (or fit) and
+    residuals of every regression, the validation on held-out logs.
+
+    Parameters
+    ----------
+    res : IdentificationResult
+        The outcome of :func:`mpc_gantry.commissioning.identification.identify`.
+
+    Returns
+    -------
+    list of Plot
+    """
     plots = [_plot_bode(res, dd) for dd in res.chirps]
     for i, fit in enumerate(res.regressions):
         plots.append(_plot_friction(fit, i))
@@ -124,76 +153,84 @@ def make_fit_plots(res) -> list[Plot]:
     return plots
 
 
-def render_fit_html(res, summary: dict, plots: list[Plot]) -> str:
-    """The fit report as one self-contained HTML document."""
-    rows = [[_e(k), f"{e['value']:.6g}", f"{e['se']:.2g}", _e(e["unit"]), _e(e["experiment"])]
-            for k, e in summary["lumped"].items()]
-    nat = [[_e(k), f"{e['value']:.6g}", f"{e['se']:.2g}", _e(e["unit"]), _e(e["experiment"])]
-           for k, e in summary["native"].items()]
+def _estimate_rows(estimates: dict[str, Any]) -> list[list[str]]:
+    return [[escape(k), f"{e['value']:.6g}", f"{e['se']:.2g}", escape(e["unit"]),
+             escape(e["experiment"])] for k, e in estimates.items()]
+
+
+def render_fit_html(res: IdentificationResult, summary: dict[str, Any], plots: list[Plot]) -> str:
+    """The fit report as one self-contained HTML document.
+
+    Parameters
+    ----------
+    res : IdentificationResult
+        The outcome of :func:`mpc_gantry.commissioning.identification.identify` (everything the
+        page shows is in ``summary`` and ``plots``).
+    summary : dict
+        ``res.summary()`` as plain JSON data (:func:`mpc_gantry.fileio.jsonable`).
+    plots : list of Plot
+        From :func:`make_fit_plots`.
+
+    Returns
+    -------
+    str
+    """
+    rows = _estimate_rows(summary["lumped"])
+    nat = _estimate_rows(summary["native"])
     ar = [[f"{a['x_bar_m']:g}", str(a["drive"]), f"{a['fitted']:.3f}",
            f"{a['band_hz'][0]:.3g}-{a['band_hz'][1]:.3g}"] for a in summary["anti_resonance_hz"]]
-    val = [[_e(Path(v["file"]).name), _e(v["experiment"]),
-            _e(", ".join(f"{k} {x:.3g}" for k, x in v.get("nrmse", {}).items()
+    val = [[escape(Path(v["file"]).name), escape(v["experiment"]),
+            escape(", ".join(f"{k} {x:.3g}" for k, x in v.get("nrmse", {}).items()
                          if x is not None)
                or f"median |log error| {v.get('median_abs_log_error', float('nan')):.3g}")]
            for v in summary["validation"]]
-    figs = []
-    import base64
-
-    for p in plots:
-        b64 = base64.b64encode(p.png).decode("ascii")
-        figs.append(f'<figure id="plot-{_e(p.id)}"><h3>{_e(p.title)}</h3><img data-plot='
-                    f'"{_e(p.id)}" alt="{_e(p.title)}" src="data:image/png;base64,{b64}">'
-                    f"<figcaption>{_e(p.caption)}</figcaption></figure>")
-    warn = "".join(f"<li>{_e(w)}</li>" for w in summary["warnings"]) or "<li>none</li>"
+    figs = [figure_html(p) for p in plots]
+    warn = "".join(f"<li>{escape(w)}</li>" for w in summary["warnings"]) or "<li>none</li>"
     body = (
-        f"<h1>Identification of {_e(summary['base_machine'])} ({_e(summary['kind'])})</h1>"
+        f"<h1>Identification of {escape(summary['base_machine'])} ({escape(summary['kind'])})</h1>"
         "<p>Standard errors are 1 sigma, statistical only (corrected for the filter's correlation);"
         " they do not cover model-structure errors. See <code>docs/identification.md</code>.</p>"
         "<h2>Lumped parameters (what the controller uses)</h2>"
-        + _table(["parameter", "value", "std. error", "unit", "experiment"], rows, (1, 2))
+        + table(["parameter", "value", "std. error", "unit", "experiment"], rows, (1, 2))
         + "<h2>Machine-file parameters</h2>"
-        + _table(["parameter", "value", "std. error", "unit", "experiment"], nat, (1, 2))
+        + table(["parameter", "value", "std. error", "unit", "experiment"], nat, (1, 2))
         + "<h2>Anti-resonance of the identified model</h2>"
-        + _table(["x_bar_m [m]", "drive", "anti-resonance [Hz]", "excited band [Hz]"], ar, (2,))
+        + table(["x_bar_m [m]", "drive", "anti-resonance [Hz]", "excited band [Hz]"], ar, (2,))
         + "<h2>Validation on held-out logs</h2>"
-        + (_table(["file", "experiment", "error"], val) if val else "<p>none given</p>")
+        + (table(["file", "experiment", "error"], val) if val else "<p>none given</p>")
         + f"<h2>Warnings</h2><ul>{warn}</ul><h2>Plots</h2>" + "".join(figs)
     )
-    css = ("body{font-family:sans-serif;max-width:60em;margin:auto}table{border-collapse:collapse}"
-           "td,th{border:1px solid #ccc;padding:2px 6px}td.num{text-align:right}"
-           "img{max-width:100%}")
-    return ("<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'><title>Identification"
-            f"</title><style>{css}</style></head><body>{body}</body></html>\n")
+    return page("Identification", body, _CSS)
 
 
-def write_fit_report(res, out_dir: str | os.PathLike) -> tuple[Path, Path, Path]:
+def write_fit_report(res: IdentificationResult,
+                     out_dir: str | os.PathLike[str]) -> tuple[Path, Path, Path]:
     """Write ``fit_report.html``, ``fit.json`` and ``machine.toml`` into ``out_dir`` atomically.
 
     Parameters
     ----------
     res : IdentificationResult
+        The outcome of :func:`mpc_gantry.commissioning.identification.identify`.
     out_dir : path-like
         Created if missing; if it exists it may hold only a previous fit report's files.
 
     Returns
     -------
     html_path, json_path, toml_path : Path
+
+    Raises
+    ------
+    InputError
+        ``out_dir`` is a file or holds other files; or the identified machine file does not load.
     """
     import tomllib
 
-    from mpc_gantry.commissioning.identification import machine_toml_text
+    from mpc_gantry.commissioning.machine_file import machine_toml_text
     from mpc_gantry.machine.parameters import machine_from_dict
 
     out = Path(out_dir).absolute()
-    if out.exists() and not out.is_dir():
-        raise InputError("out_dir", str(out), "a directory (this path is a file)")
-    if out.is_dir():
-        foreign = sorted(p.name for p in out.iterdir() if p.name not in FIT_FILES)
-        if foreign:
-            raise InputError("out_dir", str(out), f"a new directory or one holding only a previous"
-                             f" fit report ({', '.join(FIT_FILES)}); it also holds {foreign[:5]}")
-    summary = _jsonable(res.summary())
+    check_out_dir(out, FIT_FILES, "fit report")
+    summary = jsonable(res.summary())
     for v in summary["validation"]:  # the time series go into the plots, not the JSON
         for k in ("t", "measured", "predicted"):
             v.pop(k, None)
