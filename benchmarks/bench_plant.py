@@ -14,7 +14,6 @@ Usage: ``python benchmarks/bench_plant.py [--quick]``
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import time
 from pathlib import Path
@@ -22,6 +21,7 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from mpc_gantry.fileio import write_json_atomic
 from mpc_gantry.machine.parameters import load_machine
 from mpc_gantry.machine.plant import GantryPlant, PlantOptions
 
@@ -138,12 +138,6 @@ def stats(times: np.ndarray) -> dict[str, float]:
             "p99_us": float(np.percentile(times, 99) * 1e6)}
 
 
-def write_json(path: Path, data: dict) -> None:
-    from mpc_gantry.fileio import write_atomic
-
-    write_atomic(path, json.dumps(data, indent=2))
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer substep counts, no scipy")
@@ -197,7 +191,7 @@ def main() -> None:
         print(f"{name:15s} {sig_name:6s} {r['method']:17s} {sub:>3s} {r['median_us']:10.1f} "
               f"{r['p99_us']:8.1f} {r['max_err_pos_m']:14.3e} {r['max_err_theta_rad']:14.3e}")
     out = Path(__file__).resolve().parent / "results" / "bench_plant.json"
-    write_json(out, results)
+    write_json_atomic(out, results, indent=2, sort_keys=False)
     print(f"\nwrote {out}")
 
 

@@ -219,7 +219,7 @@ def test_garcia_simplified_limit_matches_G12_to_G15(eom_garcia):
 
 def test_garcia_in_yuan_coordinates_is_the_same_model(eom_guided, eom_garcia):
     """The plant's Garcia model (Yuan coordinates) equals A^T (native equations) under
-    X = y_N, Theta = -theta, Y = x_m and the parameter/input mapping of DESIGN sec. 2."""
+    X = y_N, Theta = -theta, Y = x_m and the parameter/input mapping of docs/models.md section 2."""
     my, mg = eom_guided.model, eom_garcia.model
     py, pg = my.params, mg.params
     coords = {mg.q[0]: my.q[1], mg.q[1]: -my.q[2], mg.q[2]: my.q[0],

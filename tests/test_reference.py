@@ -11,6 +11,12 @@ from hypothesis import strategies as st
 from scipy.optimize import linprog
 
 from mpc_gantry.errors import InputError
+from mpc_gantry.motion.limits import (
+    FeedLimits,
+    garcia_ballbar_limits,
+    garcia_limits,
+    yuan_limits,
+)
 from mpc_gantry.motion.paths import (
     Arc,
     Line,
@@ -20,14 +26,7 @@ from mpc_gantry.motion.paths import (
     garcia_point_to_point,
     yuan_circle,
 )
-from mpc_gantry.motion.reference import (
-    FeedLimits,
-    ReferenceModel,
-    garcia_ballbar_limits,
-    garcia_limits,
-    time_parameterise,
-    yuan_limits,
-)
+from mpc_gantry.motion.reference import ReferenceModel, time_parameterise
 
 TS = 1e-3
 

@@ -1,8 +1,8 @@
 """Symbolic (sympy) derivation of the high-fidelity gantry equations of motion.
 
-The plant of :mod:`mpc_gantry.machine.plant` integrates equations that are *derived* here from energies
-and generalised forces, never transcribed from the papers (whose printed equations came through
-PDF conversion). The tests compare the derived terms with the printed ones term by term.
+The plant of :mod:`mpc_gantry.machine.plant` integrates equations that are *derived* here from
+energies and generalised forces, never transcribed from the papers (whose printed equations came
+through PDF conversion). The tests compare the derived terms with the printed ones term by term.
 
 Two Lagrangians are written in Yuan's coordinates ``q = (x_m, y_N, theta)``:
 
@@ -32,10 +32,24 @@ The numeric plant uses a module generated from these expressions once
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import sympy as sp
+
+__all__ = [
+    "PARAM_NAMES",
+    "sgn",
+    "LagrangianModel",
+    "EquationsOfMotion",
+    "yuan_coordinates_model",
+    "garcia_native_model",
+    "equations_of_motion",
+    "linearisation",
+    "generate_module_source",
+    "write_generated_module",
+]
 
 #: Parameter names of the Yuan-coordinate model, in the order of the generated factories.
 PARAM_NAMES: tuple[str, ...] = (
@@ -109,12 +123,14 @@ class EquationsOfMotion:
         return self.Q - self.h
 
 
-def _rate(expr: sp.Expr, q, qd) -> sp.Expr:
+def _rate(expr: sp.Expr, q: Sequence[sp.Symbol], qd: Sequence[sp.Symbol]) -> sp.Expr:
     """Time derivative of an expression of q only."""
     return sum((sp.diff(expr, qi) * qdi for qi, qdi in zip(q, qd, strict=True)), sp.S.Zero)
 
 
-def _forces_from_slip(slip, forces, qd) -> list[sp.Expr]:
+def _forces_from_slip(
+    slip: Sequence[sp.Expr], forces: Sequence[sp.Expr], qd: Sequence[sp.Symbol]
+) -> list[sp.Expr]:
     """Virtual work: a force F along a slip velocity v (linear in q_d) gives F dv/dq_d."""
     return [
         sum((f * sp.diff(v, qdj) for v, f in zip(slip, forces, strict=True)), sp.S.Zero)
@@ -240,11 +256,22 @@ def equations_of_motion(model: LagrangianModel) -> EquationsOfMotion:
     return EquationsOfMotion(model, M, sp.Matrix(h_cor), sp.Matrix(h_pot), sp.Matrix(Q))
 
 
-def linearisation(eom: EquationsOfMotion):
+def linearisation(
+    eom: EquationsOfMotion,
+) -> tuple[sp.Symbol, sp.Matrix, sp.Matrix, sp.Matrix, sp.Matrix]:
     """Linearise at ``q = (x_bar, 0, 0)``, ``q_d = 0``, ``u = 0`` with Coulomb friction removed.
 
-    Returns symbolic ``(x_bar, M, C, K, B)`` with ``M q_dd + C q_d + K q = B u`` (3x3 each).
     Valid for the Yuan-coordinate models, whose first coordinate is x_m.
+
+    Parameters
+    ----------
+    eom : EquationsOfMotion
+        Equations of a Yuan-coordinate model.
+
+    Returns
+    -------
+    x_bar, M, C, K, B : sympy.Symbol and sympy.Matrix
+        The operating-point symbol [m] and ``M q_dd + C q_d + K q = B u`` (3x3 each).
     """
     m = eom.model
     x_bar = sp.Symbol("x_bar", real=True)
@@ -272,9 +299,16 @@ file against a fresh sympy derivation. Each ``make_<drives>`` factory binds the 
 replaced by tanh(v / v_s)) and returns plain-Python float closures.
 """
 
+from collections.abc import Callable
 from math import cos, sin, tanh
+from typing import Any
+
+__all__ = ["PARAM_NAMES", "make_rigid", "make_guided"]
 
 PARAM_NAMES = {names!r}
+
+Vec3 = tuple[float, float, float]
+Mat3 = tuple[Vec3, Vec3, Vec3]
 '''
 
 _SOLVE = """    c00 = m11 * m22 - m12 * m12
@@ -343,6 +377,11 @@ def _body(exprs: list[sp.Expr], names: list[str], indent: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _typed(names: str) -> str:
+    """``"a, b"`` -> ``"a: float, b: float"`` (arguments of the generated functions)."""
+    return ", ".join(f"{n.strip()}: float" for n in names.split(","))
+
+
 def generate_module_source() -> str:
     """Source text of ``mpc_gantry/machine/generated.py`` (deterministic for a sympy version)."""
     out = [_HEADER.format(names=PARAM_NAMES)]
@@ -352,7 +391,8 @@ def generate_module_source() -> str:
         m = eom.model
         args = ", ".join(PARAM_NAMES)
         state = "x_m, y_N, theta, xd_m, yd_N, thetad"
-        hoist = _Hoister(set(m.params.values()) | {v_s}).hoist
+        hoister = _Hoister(set(m.params.values()) | {v_s})
+        hoist = hoister.hoist
         M = eom.M
         m_exprs = [hoist(M[i, j]) for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))]
         m_names = ["m00", "m01", "m02", "m11", "m12", "m22"]
@@ -362,25 +402,29 @@ def generate_module_source() -> str:
         lin_exprs = [hoist(e) for e in (*M0, *C0, *K0, *B0)]
         lin_names = [f"{k}{i}{j}" for k in "MCKB" for i in range(3) for j in range(3)]
         pot = [hoist(m.V)]
-        hoister = hoist.__self__
         fn: list[str] = []
-        fn.append(f"\n    def accelerations({state}, u_x, u_1, u_2):\n")
+        fn.append(f"\n    def accelerations({_typed(state + ', u_x, u_1, u_2')}) -> Vec3:\n")
         fn.append("        " + '"""q_dd [m/s^2, m/s^2, rad/s^2] from the state and inputs."""\n')
         fn.append(_body(m_exprs + rhs, m_names + ["r0", "r1", "r2"], "        "))
         fn.append(_SOLVE.replace("\n    ", "\n        ").replace("    c00", "        c00", 1))
-        fn.append("\n    def mass_matrix(x_m, y_N, theta):\n")
+        fn.append(
+            f"\n    def mass_matrix({_typed('x_m, y_N, theta')})"
+            " -> tuple[float, float, float, float, float, float]:\n"
+        )
         fn.append('        """Unique entries (m00, m01, m02, m11, m12, m22) of M(q)."""\n')
         fn.append(_body(m_exprs, m_names, "        "))
         fn.append("        return (m00, m01, m02, m11, m12, m22)\n")
-        fn.append("\n    def potential(x_m, y_N, theta):\n")
+        fn.append(f"\n    def potential({_typed('x_m, y_N, theta')}) -> float:\n")
         fn.append('        """Potential energy [J]."""\n')
         fn.append(_body(pot, ["e"], "        "))
         fn.append("        return e\n")
-        fn.append(f"\n    def generalised_forces({state}, u_x, u_1, u_2):\n")
+        fn.append(
+            f"\n    def generalised_forces({_typed(state + ', u_x, u_1, u_2')}) -> Vec3:\n"
+        )
         fn.append('        """Q (inputs, Coulomb and viscous friction) [N, N, N m]."""\n')
         fn.append(_body(q_reg, ["g0", "g1", "g2"], "        "))
         fn.append("        return (g0, g1, g2)\n")
-        fn.append("\n    def linear(x_bar):\n")
+        fn.append("\n    def linear(x_bar: float) -> tuple[Mat3, Mat3, Mat3, Mat3]:\n")
         fn.append('        """(M, C, K, B) at q = (x_bar, 0, 0), at rest, no Coulomb."""\n')
         fn.append(_body(lin_exprs, lin_names, "        "))
         for k in "MCKB":
@@ -389,8 +433,13 @@ def generate_module_source() -> str:
             )
             fn.append(f"        {k} = ({rows})\n")
         fn.append("        return M, C, K, B\n")
-        out.append(f"\n\ndef make_{drives}({args}, v_s):\n")
-        out.append(f'    """Closures of the {drives!r}-drive model (see plant_derivation)."""\n\n')
+        out.append(
+            f"\n\ndef make_{drives}({_typed(args + ', v_s')}) -> dict[str, Callable[..., Any]]:\n"
+        )
+        out.append(
+            f'    """Closures of the {drives!r}-drive model (see mpc_gantry.machine.derivation)."""'
+            "\n\n"
+        )
         out.append("    # parameter-only subexpressions, computed once\n")
         out.append(hoister.lines("    "))
         out.extend(fn)

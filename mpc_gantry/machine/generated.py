@@ -7,13 +7,20 @@ file against a fresh sympy derivation. Each ``make_<drives>`` factory binds the 
 replaced by tanh(v / v_s)) and returns plain-Python float closures.
 """
 
+from collections.abc import Callable
 from math import cos, sin, tanh
+from typing import Any
+
+__all__ = ["PARAM_NAMES", "make_rigid", "make_guided"]
 
 PARAM_NAMES = ('Me', 'M1', 'M2', 'Mn', 'I_N', 'J_h', 'L', 'd', 'b_x', 'b_y1', 'b_y2', 'c_theta', 'k_r', 'k_s', 'k_x', 'k_y', 'f_cx', 'f_c1', 'f_c2')
 
+Vec3 = tuple[float, float, float]
+Mat3 = tuple[Vec3, Vec3, Vec3]
 
-def make_rigid(Me, M1, M2, Mn, I_N, J_h, L, d, b_x, b_y1, b_y2, c_theta, k_r, k_s, k_x, k_y, f_cx, f_c1, f_c2, v_s):
-    """Closures of the 'rigid'-drive model (see plant_derivation)."""
+
+def make_rigid(Me: float, M1: float, M2: float, Mn: float, I_N: float, J_h: float, L: float, d: float, b_x: float, b_y1: float, b_y2: float, c_theta: float, k_r: float, k_s: float, k_x: float, k_y: float, f_cx: float, f_c1: float, f_c2: float, v_s: float) -> dict[str, Callable[..., Any]]:
+    """Closures of the 'rigid'-drive model (see mpc_gantry.machine.derivation)."""
 
     # parameter-only subexpressions, computed once
     p0 = Me*d
@@ -52,7 +59,7 @@ def make_rigid(Me, M1, M2, Mn, I_N, J_h, L, d, b_x, b_y1, b_y2, c_theta, k_r, k_
     p33 = 2*k_r
     p34 = L**2*k_s
 
-    def accelerations(x_m, y_N, theta, xd_m, yd_N, thetad, u_x, u_1, u_2):
+    def accelerations(x_m: float, y_N: float, theta: float, xd_m: float, yd_N: float, thetad: float, u_x: float, u_1: float, u_2: float) -> Vec3:
         """q_dd [m/s^2, m/s^2, rad/s^2] from the state and inputs."""
         t0 = sin(theta)
         t1 = cos(theta)
@@ -85,7 +92,7 @@ def make_rigid(Me, M1, M2, Mn, I_N, J_h, L, d, b_x, b_y1, b_y2, c_theta, k_r, k_
             (c02 * r0 + c12 * r1 + c22 * r2) * inv_det,
         )
 
-    def mass_matrix(x_m, y_N, theta):
+    def mass_matrix(x_m: float, y_N: float, theta: float) -> tuple[float, float, float, float, float, float]:
         """Unique entries (m00, m01, m02, m11, m12, m22) of M(q)."""
         t0 = sin(theta)
         t1 = cos(theta)
@@ -97,12 +104,12 @@ def make_rigid(Me, M1, M2, Mn, I_N, J_h, L, d, b_x, b_y1, b_y2, c_theta, k_r, k_
         m22 = Me*x_m**2 + p4
         return (m00, m01, m02, m11, m12, m22)
 
-    def potential(x_m, y_N, theta):
+    def potential(x_m: float, y_N: float, theta: float) -> float:
         """Potential energy [J]."""
         e = k_r*theta**2 + p34*(cos(theta) - 1)**2
         return e
 
-    def generalised_forces(x_m, y_N, theta, xd_m, yd_N, thetad, u_x, u_1, u_2):
+    def generalised_forces(x_m: float, y_N: float, theta: float, xd_m: float, yd_N: float, thetad: float, u_x: float, u_1: float, u_2: float) -> Vec3:
         """Q (inputs, Coulomb and viscous friction) [N, N, N m]."""
         t0 = cos(theta)
         t1 = t0*thetad
@@ -115,7 +122,7 @@ def make_rigid(Me, M1, M2, Mn, I_N, J_h, L, d, b_x, b_y1, b_y2, c_theta, k_r, k_
         g2 = p17*t4 + p18*t4 + p19*thetad + p21*t0*t2 + p22*t0*u_2 + p23*t0*t3 + p24*t0*u_1 + p25*t5 + p26*t5
         return (g0, g1, g2)
 
-    def linear(x_bar):
+    def linear(x_bar: float) -> tuple[Mat3, Mat3, Mat3, Mat3]:
         """(M, C, K, B) at q = (x_bar, 0, 0), at rest, no Coulomb."""
         t0 = Me*x_bar + p29
         M00 = Me
@@ -164,8 +171,8 @@ def make_rigid(Me, M1, M2, Mn, I_N, J_h, L, d, b_x, b_y1, b_y2, c_theta, k_r, k_
             'generalised_forces': generalised_forces, 'linear': linear}
 
 
-def make_guided(Me, M1, M2, Mn, I_N, J_h, L, d, b_x, b_y1, b_y2, c_theta, k_r, k_s, k_x, k_y, f_cx, f_c1, f_c2, v_s):
-    """Closures of the 'guided'-drive model (see plant_derivation)."""
+def make_guided(Me: float, M1: float, M2: float, Mn: float, I_N: float, J_h: float, L: float, d: float, b_x: float, b_y1: float, b_y2: float, c_theta: float, k_r: float, k_s: float, k_x: float, k_y: float, f_cx: float, f_c1: float, f_c2: float, v_s: float) -> dict[str, Callable[..., Any]]:
+    """Closures of the 'guided'-drive model (see mpc_gantry.machine.derivation)."""
 
     # parameter-only subexpressions, computed once
     p0 = Me*d
@@ -208,7 +215,7 @@ def make_guided(Me, M1, M2, Mn, I_N, J_h, L, d, b_x, b_y1, b_y2, c_theta, k_r, k
     p37 = 2*k_r
     p38 = L**2*k_s
 
-    def accelerations(x_m, y_N, theta, xd_m, yd_N, thetad, u_x, u_1, u_2):
+    def accelerations(x_m: float, y_N: float, theta: float, xd_m: float, yd_N: float, thetad: float, u_x: float, u_1: float, u_2: float) -> Vec3:
         """q_dd [m/s^2, m/s^2, rad/s^2] from the state and inputs."""
         t0 = sin(theta)
         t1 = cos(theta)
@@ -244,7 +251,7 @@ def make_guided(Me, M1, M2, Mn, I_N, J_h, L, d, b_x, b_y1, b_y2, c_theta, k_r, k
             (c02 * r0 + c12 * r1 + c22 * r2) * inv_det,
         )
 
-    def mass_matrix(x_m, y_N, theta):
+    def mass_matrix(x_m: float, y_N: float, theta: float) -> tuple[float, float, float, float, float, float]:
         """Unique entries (m00, m01, m02, m11, m12, m22) of M(q)."""
         t0 = sin(theta)
         t1 = cos(theta)
@@ -257,12 +264,12 @@ def make_guided(Me, M1, M2, Mn, I_N, J_h, L, d, b_x, b_y1, b_y2, c_theta, k_r, k
         m22 = Me*x_m**2 + p4*t2 + p5*t2 + p6
         return (m00, m01, m02, m11, m12, m22)
 
-    def potential(x_m, y_N, theta):
+    def potential(x_m: float, y_N: float, theta: float) -> float:
         """Potential energy [J]."""
         e = k_r*theta**2 + p38*(cos(theta) - 1)**2
         return e
 
-    def generalised_forces(x_m, y_N, theta, xd_m, yd_N, thetad, u_x, u_1, u_2):
+    def generalised_forces(x_m: float, y_N: float, theta: float, xd_m: float, yd_N: float, thetad: float, u_x: float, u_1: float, u_2: float) -> Vec3:
         """Q (inputs, Coulomb and viscous friction) [N, N, N m]."""
         t0 = cos(theta)
         t1 = t0*thetad
@@ -275,7 +282,7 @@ def make_guided(Me, M1, M2, Mn, I_N, J_h, L, d, b_x, b_y1, b_y2, c_theta, k_r, k
         g2 = p19*t4 + p20*t4 + p21*thetad + p25*t0*t2 + p26*t0*u_2 + p27*t0*t3 + p28*t0*u_1 + p29*t5 + p30*t5
         return (g0, g1, g2)
 
-    def linear(x_bar):
+    def linear(x_bar: float) -> tuple[Mat3, Mat3, Mat3, Mat3]:
         """(M, C, K, B) at q = (x_bar, 0, 0), at rest, no Coulomb."""
         t0 = Me*x_bar + p32
         M00 = Me

@@ -23,13 +23,26 @@ reverses the orientation, hence ``theta = -Theta`` and ``y_N = X``.
 
 from __future__ import annotations
 
-import math
 import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
 from mpc_gantry.errors import InputError
+from mpc_gantry.validation import check_number
+
+__all__ = [
+    "MACHINE_DIR",
+    "ControlParams",
+    "YuanParams",
+    "GarciaParams",
+    "Machine",
+    "resolve_machine_path",
+    "available_machines",
+    "load_machine",
+    "machine_from_dict",
+    "parameter_units",
+]
 
 MACHINE_DIR = Path(__file__).resolve().parents[2] / "scenarios" / "machines"
 
@@ -360,6 +373,23 @@ class Machine:
         return (p.y_min, p.y_max), (p.x1_min, p.x1_max)
 
 
+def parameter_units(kind: str) -> dict[str, str]:
+    """The unit string of every parameter of a machine kind, in the machine file's order.
+
+    Parameters
+    ----------
+    kind : str
+        ``"yuan"`` or ``"garcia"``.
+
+    Returns
+    -------
+    dict of str to str
+    """
+    if kind not in _SPEC:
+        raise InputError("kind", kind, f"one of {sorted(_SPEC)}")
+    return {k: v[0] for k, v in _SPEC[kind].items()}
+
+
 def resolve_machine_path(name_or_path: str | Path) -> Path:
     """Turn a bare machine name into ``scenarios/machines/<name>.toml``; keep paths as they are.
 
@@ -384,10 +414,6 @@ def resolve_machine_path(name_or_path: str | Path) -> Path:
 def available_machines() -> list[str]:
     """Names of the machine files shipped in ``scenarios/machines/``."""
     return sorted(p.stem for p in MACHINE_DIR.glob("*.toml"))
-
-
-def _is_number(v: Any) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool)
 
 
 def load_machine(name_or_path: str | Path) -> Machine:
@@ -423,20 +449,8 @@ def load_machine(name_or_path: str | Path) -> Machine:
     return machine_from_dict(data, source=src)
 
 
-def machine_from_dict(data: dict[str, Any], source: str = "<dict>") -> Machine:
-    """Validate a parsed machine document (the TOML's content) and build the :class:`Machine`.
-
-    Parameters
-    ----------
-    data : dict
-        Parsed TOML document.
-    source : str
-        Where it came from, for error messages.
-
-    Returns
-    -------
-    Machine
-    """
+def _document(data: dict[str, Any], source: str) -> tuple[str, str, str, dict[str, Any]]:
+    """(name, kind, description, params table) of a machine document, its top level checked."""
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
         allowed = f"top-level keys {sorted(_TOP_KEYS)}"
@@ -463,37 +477,59 @@ def machine_from_dict(data: dict[str, Any], source: str = "<dict>") -> Machine:
             f"params.{unknown[0]}", raw[unknown[0]], f"parameters of kind {kind!r}: {sorted(spec)}",
             source,
         )
+    return name, kind, description, raw
+
+
+def _parameter(
+    key: str, spec: tuple[str, float, float, bool], raw: dict[str, Any], source: str
+) -> tuple[float, str]:
+    """(value [SI], source text) of one ``{value, unit, source}`` entry, checked against its
+    expected unit and plausible range."""
+    unit, lo, hi, lo_ok = spec
+    field = f"params.{key}"
+    if key not in raw:
+        raise InputError(field, None, f"a required parameter [{unit}]", source)
+    entry = raw[key]
+    if not isinstance(entry, dict):
+        raise InputError(field, entry, "a table {value, unit, source}", source)
+    extra = sorted(set(entry) - _ENTRY_KEYS)
+    if extra:
+        raise InputError(f"{field}.{extra[0]}", entry[extra[0]], f"keys {sorted(_ENTRY_KEYS)}",
+                         source)
+    for sub in sorted(_ENTRY_KEYS):
+        if sub not in entry:
+            raise InputError(f"{field}.{sub}", None, "a required key", source)
+    # A number first, then its unit and source, then its range: a value in the wrong unit is
+    # reported as a wrong unit, not as out of range.
+    check_number(f"{field}.value", entry["value"], unit=unit, source=source)
+    if entry["unit"] != unit:
+        raise InputError(f"{field}.unit", entry["unit"], repr(unit), source)
+    if not isinstance(entry["source"], str) or not entry["source"].strip():
+        raise InputError(f"{field}.source", entry["source"], "a non-empty string", source)
+    v = check_number(f"{field}.value", entry["value"], unit=unit, low=lo, high=hi,
+                     low_open=not lo_ok, source=source)
+    return v, entry["source"].strip()
+
+
+def machine_from_dict(data: dict[str, Any], source: str = "<dict>") -> Machine:
+    """Validate a parsed machine document (the TOML's content) and build the :class:`Machine`.
+
+    Parameters
+    ----------
+    data : dict
+        Parsed TOML document.
+    source : str
+        Where it came from, for error messages.
+
+    Returns
+    -------
+    Machine
+    """
+    name, kind, description, raw = _document(data, source)
     values: dict[str, float] = {}
     sources: dict[str, str] = {}
-    for key, (unit, lo, hi, lo_ok) in spec.items():
-        field = f"params.{key}"
-        if key not in raw:
-            raise InputError(field, None, f"a required parameter [{unit}]", source)
-        entry = raw[key]
-        if not isinstance(entry, dict):
-            raise InputError(field, entry, "a table {value, unit, source}", source)
-        extra = sorted(set(entry) - _ENTRY_KEYS)
-        if extra:
-            raise InputError(f"{field}.{extra[0]}", entry[extra[0]], f"keys {sorted(_ENTRY_KEYS)}",
-                             source)
-        for sub in sorted(_ENTRY_KEYS):
-            if sub not in entry:
-                raise InputError(f"{field}.{sub}", None, "a required key", source)
-        value = entry["value"]
-        if not _is_number(value) or not math.isfinite(float(value)):
-            raise InputError(f"{field}.value", value, f"a finite number in {unit}", source)
-        if entry["unit"] != unit:
-            raise InputError(f"{field}.unit", entry["unit"], repr(unit), source)
-        if not isinstance(entry["source"], str) or not entry["source"].strip():
-            raise InputError(f"{field}.source", entry["source"], "a non-empty string", source)
-        v = float(value)
-        below = v < lo if lo_ok else v <= lo
-        if below or v > hi:
-            bracket = "[" if lo_ok else "("
-            allowed = f"a number in {bracket}{lo:g}, {hi:g}] {unit}"
-            raise InputError(f"{field}.value", value, allowed, source)
-        values[key] = v
-        sources[key] = entry["source"].strip()
+    for key, spec in _SPEC[kind].items():
+        values[key], sources[key] = _parameter(key, spec, raw, source)
     pairs = (("x_min", "x_max"), ("y_min", "y_max"), ("x1_min", "x1_max"))
     for lo_key, hi_key in pairs:
         if lo_key in values and values[lo_key] >= values[hi_key]:

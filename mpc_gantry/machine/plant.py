@@ -29,12 +29,28 @@ import math
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any, overload
 
 import numpy as np
 
 from mpc_gantry.errors import InputError
 from mpc_gantry.machine import generated as _gen
 from mpc_gantry.machine.parameters import GarciaParams, Machine, YuanParams
+from mpc_gantry.validation import check_int, check_number
+
+__all__ = [
+    "RK4_STABILITY_LIMIT",
+    "AUTO_SUBSTEP_RATE",
+    "PlantOptions",
+    "Measurement",
+    "FrequencyResponse",
+    "plant_parameters",
+    "garcia_from_yuan",
+    "yuan_from_garcia",
+    "garcia_inputs_from_yuan",
+    "yuan_inputs_from_garcia",
+    "GantryPlant",
+]
 
 #: RK4's stability interval on the negative real axis is about [-2.785, 0] and on the imaginary
 #: axis about [-2.83i, 2.83i]; keep h * |lambda| below this for every mode.
@@ -87,24 +103,20 @@ class PlantOptions:
     coulomb_v_scale_mps: float = 3e-3
 
     def __post_init__(self) -> None:
-        n = self.substeps
-        if n is not None and (isinstance(n, bool) or not isinstance(n, int)
-                              or not (1 <= n <= 10_000)):
-            raise InputError("options.substeps", n, "None (automatic) or an integer in [1, 10000]")
+        # Counts are stored as int (an integral float such as 4.0 from a file is one).
+        if self.substeps is not None:
+            n = check_int("options.substeps", self.substeps, low=1, high=10_000)
+            object.__setattr__(self, "substeps", n)
         for name in ("saturate", "quantise", "coulomb"):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"options.{name}", getattr(self, name), "True or False")
-        if not _finite(self.noise_std_m) or self.noise_std_m < 0:
-            raise InputError("options.noise_std_m", self.noise_std_m, "a finite number >= 0 in m")
-        d = self.input_delay_steps
-        if isinstance(d, bool) or not isinstance(d, int) or not (0 <= d <= 1000):
-            raise InputError("options.input_delay_steps", d, "an integer in [0, 1000]")
-        seed = self.seed
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
-            raise InputError("options.seed", self.seed, "None or an integer >= 0")
-        v = self.coulomb_v_scale_mps
-        if not _finite(v) or not (0 < v <= 1.0):
-            raise InputError("options.coulomb_v_scale_mps", v, "a number in (0, 1] m/s")
+        check_number("options.noise_std_m", self.noise_std_m, unit="m", low=0.0)
+        d = check_int("options.input_delay_steps", self.input_delay_steps, low=0, high=1000)
+        object.__setattr__(self, "input_delay_steps", d)
+        if self.seed is not None:
+            object.__setattr__(self, "seed", check_int("options.seed", self.seed, low=0))
+        check_number("options.coulomb_v_scale_mps", self.coulomb_v_scale_mps, unit="m/s",
+                     low=0.0, high=1.0, low_open=True)
 
 
 @dataclass(frozen=True)
@@ -161,8 +173,14 @@ class FrequencyResponse:
     anti_resonance_hz: float
     resonance_hz: float
 
-    def plot(self, ax=None):
-        """Bode magnitude plot in dB (imports matplotlib lazily); returns the axes."""
+    def plot(self, ax: Any = None) -> Any:
+        """Bode magnitude plot in dB (imports matplotlib lazily); returns the axes.
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Axes to draw on; a new figure by default.
+        """
         import matplotlib.pyplot as plt
 
         if ax is None:
@@ -176,12 +194,8 @@ class FrequencyResponse:
         return ax
 
 
-def _finite(v: object) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(float(v))
-
-
 def plant_parameters(machine: Machine) -> dict[str, float]:
-    """Parameters of the Yuan-coordinate model (``plant_derivation.PARAM_NAMES``) [SI].
+    """Parameters of the Yuan-coordinate model (``mpc_gantry.machine.derivation.PARAM_NAMES``) [SI].
 
     Parameters
     ----------
@@ -204,7 +218,15 @@ def plant_parameters(machine: Machine) -> dict[str, float]:
     raise InputError("machine.kind", machine.kind, "'yuan' or 'garcia'", machine.source_file)
 
 
-def garcia_from_yuan(q: Sequence[float], qd: Sequence[float] | None = None):
+@overload
+def garcia_from_yuan(q: Sequence[float], qd: None = None) -> np.ndarray: ...
+@overload
+def garcia_from_yuan(
+    q: Sequence[float], qd: Sequence[float]
+) -> tuple[np.ndarray, np.ndarray]: ...
+def garcia_from_yuan(
+    q: Sequence[float], qd: Sequence[float] | None = None
+) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Yuan's ``(x_m, y_N, theta)`` to Garcia's ``(X, Theta, Y)``: X = y_N, Theta = -theta, Y = x_m.
 
     Parameters
@@ -225,8 +247,29 @@ def garcia_from_yuan(q: Sequence[float], qd: Sequence[float] | None = None):
     return qg, np.array([qd[1], -qd[2], qd[0]], dtype=float)
 
 
-def yuan_from_garcia(qg: Sequence[float], qgd: Sequence[float] | None = None):
-    """Garcia's ``(X, Theta, Y)`` to Yuan's ``(x_m, y_N, theta)`` (inverse of garcia_from_yuan)."""
+@overload
+def yuan_from_garcia(qg: Sequence[float], qgd: None = None) -> np.ndarray: ...
+@overload
+def yuan_from_garcia(
+    qg: Sequence[float], qgd: Sequence[float]
+) -> tuple[np.ndarray, np.ndarray]: ...
+def yuan_from_garcia(
+    qg: Sequence[float], qgd: Sequence[float] | None = None
+) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    """Garcia's ``(X, Theta, Y)`` to Yuan's ``(x_m, y_N, theta)`` (inverse of garcia_from_yuan).
+
+    Parameters
+    ----------
+    qg : sequence of 3 floats
+        Garcia coordinates [m, rad, m].
+    qgd : sequence of 3 floats, optional
+        Their rates [m/s, rad/s, m/s].
+
+    Returns
+    -------
+    numpy.ndarray or tuple of numpy.ndarray
+        Yuan coordinates (and rates if ``qgd`` was given).
+    """
     q = np.array([qg[2], qg[0], -qg[1]], dtype=float)
     if qgd is None:
         return q
@@ -263,8 +306,7 @@ class GantryPlant:
     """
 
     def __init__(self, machine: Machine, Ts: float, options: PlantOptions | None = None):
-        if not _finite(Ts) or not (0 < Ts <= 0.1):
-            raise InputError("Ts", Ts, "a sampling period in (0, 0.1] s")
+        Ts = check_number("Ts", Ts, unit="s", low=0.0, high=0.1, low_open=True)
         options = PlantOptions() if options is None else options
         if not isinstance(options, PlantOptions):
             raise InputError("options", options, "a PlantOptions")
@@ -329,7 +371,7 @@ class GantryPlant:
             raise InputError(field, v, "3 finite numbers") from exc
         if len(vals) != 3 or not all(math.isfinite(x) for x in vals):
             raise InputError(field, v, "3 finite numbers")
-        return vals  # type: ignore[return-value]
+        return vals[0], vals[1], vals[2]
 
     @property
     def q(self) -> np.ndarray:
@@ -416,14 +458,14 @@ class GantryPlant:
         x, y, th = self._s[:3]
         s = self._L * math.sin(th)
         true = (x, y - s, y + s)
-        read = true
+        read: tuple[float, ...] = true
         if self.options.noise_std_m > 0:
             noise = self._rng.normal(0.0, self.options.noise_std_m, 3)
             read = tuple(v + float(n) for v, n in zip(read, noise, strict=True))
         if self.options.quantise:
             e = self.cp.encoder_m
             read = tuple(round(v / e) * e for v in read)
-        return Measurement(self._t, *read, *true)
+        return Measurement(self._t, read[0], read[1], read[2], *true)
 
     # ------------------------------------------------------------------ model access
     def end_effector(self, q: Sequence[float] | None = None) -> tuple[float, float]:
@@ -444,7 +486,13 @@ class GantryPlant:
         return x * c + self._d * s, y + x * s - self._d * c
 
     def mass_matrix(self, q: Sequence[float]) -> np.ndarray:
-        """Mass matrix M(q), 3x3 [kg, kg m, kg m^2]."""
+        """Mass matrix M(q), 3x3 [kg, kg m, kg m^2].
+
+        Parameters
+        ----------
+        q : array_like, shape (3,)
+            Generalised coordinates (x_m [m], y_N [m], theta [rad]).
+        """
         m00, m01, m02, m11, m12, m22 = self._fns["mass_matrix"](*self._vec3("q", q))
         return np.array([[m00, m01, m02], [m01, m11, m12], [m02, m12, m22]])
 
@@ -469,12 +517,30 @@ class GantryPlant:
 
     def generalised_forces(self, q: Sequence[float], qd: Sequence[float],
                            u: Sequence[float]) -> np.ndarray:
-        """Non-conservative generalised forces Q (inputs and friction) [N, N, N m]."""
+        """Non-conservative generalised forces Q (inputs and friction) [N, N, N m].
+
+        Parameters
+        ----------
+        q : array_like, shape (3,)
+            Generalised coordinates (x_m [m], y_N [m], theta [rad]).
+        qd : array_like, shape (3,)
+            Their rates [m/s], [m/s], [rad/s].
+        u : array_like, shape (3,)
+            Inputs (i_x, i_1, i_2) [A] (or [N] on force-input machines).
+        """
         return np.array(self._fns["generalised_forces"](
             *self._vec3("q", q), *self._vec3("qd", qd), *self._vec3("u", u)))
 
     def energy(self, q: Sequence[float], qd: Sequence[float]) -> float:
-        """Mechanical energy ``qd^T M(q) qd / 2 + P(q)`` [J]."""
+        """Mechanical energy ``qd^T M(q) qd / 2 + P(q)`` [J].
+
+        Parameters
+        ----------
+        q : array_like, shape (3,)
+            Generalised coordinates (x_m [m], y_N [m], theta [rad]).
+        qd : array_like, shape (3,)
+            Their rates [m/s], [m/s], [rad/s].
+        """
         qd_ = np.asarray(self._vec3("qd", qd))
         return float(0.5 * qd_ @ self.mass_matrix(q) @ qd_ + self._fns["potential"](*q))
 
@@ -493,9 +559,9 @@ class GantryPlant:
         M, C, K, B : numpy.ndarray
             3x3 each [SI].
         """
-        if not _finite(x_bar_m):
-            raise InputError("x_bar_m", x_bar_m, "a finite number in m")
-        return tuple(np.array(a) for a in self._fns["linear"](float(x_bar_m)))  # type: ignore
+        x_bar = check_number("x_bar_m", x_bar_m, unit="m")
+        M, C, K, B = (np.array(a) for a in self._fns["linear"](x_bar))
+        return M, C, K, B
 
     def frequency_response(self, x_bar_m: float, freqs_hz: Sequence[float] | None = None,
                            drive: int = 1) -> FrequencyResponse:

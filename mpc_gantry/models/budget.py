@@ -2,7 +2,7 @@
 certified bounds.
 
 Lemma 1 of Yuan et al. bounds the contour error by ``|e_x| + |e_y|``; Remark 1 tightens the head
-axis by ``d theta_max``. This module adds what the paper leaves out (DESIGN section 5):
+axis by ``d theta_max``. This module adds what the paper leaves out (docs/theory.md §4):
 
 - the exact kinematics ``x_e = x_m cos(theta) + d sin(theta)``,
   ``y_e = y_N + x_m sin(theta) - d cos(theta)`` differ from the linear output by
@@ -23,7 +23,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from mpc_gantry.errors import InputError, NotCertifiableError
+from mpc_gantry.errors import NotCertifiableError
+from mpc_gantry.validation import check_number
+
+__all__ = ["Allocation", "allocate", "CertifiedBounds", "certified_bounds"]
 
 
 @dataclass(frozen=True)
@@ -42,8 +45,8 @@ class Allocation:
         Bound on ``|x^d - x_m|`` (measured) imposed in the head set [m].
     eps_y_set : float
         Bound on ``|y^d + d - y_N - x theta|`` (measured) imposed in the beam set [m].
-    terms : dict
-        Every budget term by name [m], for the report.
+    terms : dict of str to dict of str to float
+        Every budget term [m] by axis (``"x"``, ``"y"``) and name, for the report.
     """
 
     eps_x: float
@@ -52,7 +55,7 @@ class Allocation:
     x_abs_max: float
     eps_x_set: float
     eps_y_set: float
-    terms: dict
+    terms: dict[str, dict[str, float]]
 
 
 def _theta_meas_err(q: float, L: float) -> float:
@@ -88,9 +91,9 @@ def allocate(
     NotCertifiableError
         When the budget leaves nothing for a set.
     """
-    for name, v in (("eps_x", eps_x), ("eps_y", eps_y), ("theta_level", theta_level)):
-        if not (math.isfinite(v) and v > 0):
-            raise InputError(name, v, "a finite positive number")
+    for name, v, unit in (("eps_x", eps_x, "m"), ("eps_y", eps_y, "m"),
+                          ("theta_level", theta_level, "rad")):
+        check_number(name, v, unit=unit, low=0.0, low_open=True)
     th = theta_level + _theta_meas_err(q, L)
     terms_x = {
         "encoder x_m (q/2)": q / 2,

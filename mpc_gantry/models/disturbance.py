@@ -26,6 +26,8 @@ from scipy.linalg import expm
 from mpc_gantry.errors import InputError
 from mpc_gantry.models.lti import AxisModel
 
+__all__ = ["QUAD_INFLATION", "ResidualSet", "residual_set"]
+
 #: Relative inflation of the numerically integrated support function (midpoint rule on a
 #: 400-cell grid of a smooth integrand has relative error far below this).
 QUAD_INFLATION = 1e-3
@@ -87,7 +89,8 @@ def _kernel(model: AxisModel, n_cells: int) -> np.ndarray:
     for k in range(n_cells):
         out[k] = S_inv @ E @ model.Bc_w
         E = E @ dA
-    return out * (T / n_cells)
+    kern: np.ndarray = out * (T / n_cells)
+    return kern
 
 
 def _directions(n: int, scale: np.ndarray) -> np.ndarray:
@@ -107,7 +110,8 @@ def _directions(n: int, scale: np.ndarray) -> np.ndarray:
         D[:, p0], D[:, p0 + 1] = circle[:, 0], circle[:, 1]
         rows.append(D)
     D = np.vstack(rows) / scale
-    return D / np.linalg.norm(D, axis=1, keepdims=True)
+    unit: np.ndarray = D / np.linalg.norm(D, axis=1, keepdims=True)
+    return unit
 
 
 def residual_set(
@@ -147,7 +151,8 @@ def residual_set(
     def support(D: np.ndarray) -> np.ndarray:
         g = np.einsum("dn,knq->dkq", D, Kern)  # (dirs, cells, q)
         h = np.abs(g).sum(axis=1) @ w_box
-        return h * (1.0 + QUAD_INFLATION) + np.abs(D) @ extra
+        out: np.ndarray = h * (1.0 + QUAD_INFLATION) + np.abs(D) @ extra
+        return out
 
     h_axes = support(np.eye(n))
     scale = np.where(h_axes > 0, h_axes, 1.0)

@@ -24,7 +24,8 @@ joint damping); Coulomb friction is not linear and is charged to the disturbance
 
 Reduced coordinates and units
 -----------------------------
-The rigid-body translations are invariant, so the sets live in error coordinates (DESIGN sec. 4):
+The rigid-body translations are invariant, so the sets live in error coordinates
+(docs/theory.md §1):
 
 - head:  ``z_x = (x^d - x_m [um], x_dot_m [mm/s], v^d_x [mm/s])``, input ``i_x [A]``,
   known input ``a_x [m/s^2]``;
@@ -40,11 +41,31 @@ with the set ``W`` it was certified for. The reference follows the Euler model Y
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy.linalg import expm
 
 from mpc_gantry.errors import InputError
+from mpc_gantry.machine.parameters import ControlParams
+from mpc_gantry.validation import check_int, check_number, is_number
+
+__all__ = [
+    "UM",
+    "MM_S",
+    "AxisModel",
+    "zoh",
+    "linearised_matrices",
+    "build_head_model",
+    "beam_continuous",
+    "build_beam_model",
+    "SegmentGrid",
+    "SwitchedBank",
+    "head_state",
+    "beam_state",
+    "head_residual",
+    "beam_residual",
+]
 
 #: SI value of one scaled unit, per coordinate kind.
 UM = 1e-6  # micrometre (or microradian) [m] / [rad]
@@ -81,6 +102,8 @@ class AxisModel:
     state_names, state_units, input_names, input_units, known_names, known_units,
     residual_names, residual_units : tuple of str
         Names and (scaled) units of each coordinate.
+    extra : dict
+        Free-form annotations a caller may attach; unused by this package (empty by default).
     """
 
     axis: str
@@ -107,17 +130,17 @@ class AxisModel:
     known_units: tuple[str, ...]
     residual_names: tuple[str, ...]
     residual_units: tuple[str, ...]
-    extra: dict = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)
 
     @property
     def n(self) -> int:
         """Number of reduced states."""
-        return self.F.shape[0]
+        return int(self.F.shape[0])
 
     @property
     def m(self) -> int:
         """Number of inputs."""
-        return self.G.shape[1]
+        return int(self.G.shape[1])
 
 
 def zoh(Ac: np.ndarray, Bc: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
@@ -145,12 +168,7 @@ def zoh(Ac: np.ndarray, Bc: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarr
     return e[:n, :n], e[:n, n:]
 
 
-def _check_positive(name: str, value: float) -> None:
-    if not np.isfinite(value) or value <= 0:
-        raise InputError(name, value, "a finite positive number")
-
-
-def linearised_matrices(cp, x_bar_m: float) -> tuple[np.ndarray, ...]:
+def linearised_matrices(cp: ControlParams, x_bar_m: float) -> tuple[np.ndarray, ...]:
     """Linearisation of the 3-DOF plant at rest at ``q = (x_bar_m, 0, 0)``.
 
     Parameters
@@ -194,7 +212,7 @@ def linearised_matrices(cp, x_bar_m: float) -> tuple[np.ndarray, ...]:
     return M, C, K, B
 
 
-def build_head_model(cp, Ts: float) -> AxisModel:
+def build_head_model(cp: ControlParams, Ts: float) -> AxisModel:
     """The head-axis model Y(10), discretised by exact ZOH, in reduced coordinates.
 
     Parameters
@@ -210,7 +228,7 @@ def build_head_model(cp, Ts: float) -> AxisModel:
         With ``z_x = (x^d - x_m [um], x_dot_m [mm/s], v^d_x [mm/s])``, input ``i_x [A]``, known
         input ``a_x [m/s^2]`` and residual ``(x_m [um], x_dot_m [mm/s])``.
     """
-    _check_positive("Ts", Ts)
+    Ts = check_number("Ts", Ts, unit="s", low=0.0, low_open=True)
     Ac = np.array([[0.0, 1.0], [0.0, -cp.bx / cp.Me]])
     Bc = np.array([[0.0], [cp.kx / cp.Me]])
     Bc_w = np.array([[0.0], [1.0]])
@@ -262,7 +280,7 @@ def build_head_model(cp, Ts: float) -> AxisModel:
     )
 
 
-def beam_continuous(cp, x_bar_m: float) -> tuple[np.ndarray, ...]:
+def beam_continuous(cp: ControlParams, x_bar_m: float) -> tuple[np.ndarray, ...]:
     """Continuous beam-axis model with the head force as known input (see module docstring).
 
     Parameters
@@ -310,7 +328,7 @@ def beam_continuous(cp, x_bar_m: float) -> tuple[np.ndarray, ...]:
     return Ac, Bc, Bc_known, Bc_w
 
 
-def build_beam_model(cp, x_bar_m: float, Ts: float) -> AxisModel:
+def build_beam_model(cp: ControlParams, x_bar_m: float, Ts: float) -> AxisModel:
     """The beam-axes model (Y(11)-(12) with the known head force), exact ZOH, reduced coordinates.
 
     Parameters
@@ -329,9 +347,8 @@ def build_beam_model(cp, x_bar_m: float, Ts: float) -> AxisModel:
         v^d_y [mm/s])``, inputs ``(i_1, i_2) [A]``, known inputs ``(a_y [m/s^2], f_x [N])`` and
         residual ``(y_N [um], y_dot_N [mm/s], theta [urad], theta_dot [mrad/s])``.
     """
-    _check_positive("Ts", Ts)
-    if not np.isfinite(x_bar_m):
-        raise InputError("x_bar_m", x_bar_m, "a finite head position in m")
+    Ts = check_number("Ts", Ts, unit="s", low=0.0, low_open=True)
+    x_bar_m = check_number("x_bar_m", x_bar_m, unit="m")
     Ac, Bc, Bc_known, Bc_w = beam_continuous(cp, x_bar_m)
     Ad_si, BB = zoh(Ac, np.hstack([Bc, Bc_known]), Ts)
     Bd_si, Bk_si = BB[:, :2], BB[:, 2:]
@@ -415,10 +432,11 @@ class SegmentGrid:
     count: int = 23
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.lo) and np.isfinite(self.hi) and self.hi > self.lo):
-            raise InputError("segments.range", (self.lo, self.hi), "lo < hi, finite, in m")
-        if int(self.count) != self.count or self.count < 1 or self.count > 1000:
-            raise InputError("segments.count", self.count, "an integer in [1, 1000]")
+        lo, hi = self.lo, self.hi
+        finite = is_number(lo) and is_number(hi) and bool(np.isfinite(lo) and np.isfinite(hi))
+        if not (finite and hi > lo):
+            raise InputError("segments.range", (lo, hi), "lo < hi, finite, in m")
+        object.__setattr__(self, "count", check_int("segments.count", self.count, low=1, high=1000))
 
     @property
     def edges(self) -> np.ndarray:
@@ -429,7 +447,8 @@ class SegmentGrid:
     def centres(self) -> np.ndarray:
         """Operating points x_bar_m of the segments [m], shape (count,)."""
         e = self.edges
-        return 0.5 * (e[:-1] + e[1:])
+        mid: np.ndarray = 0.5 * (e[:-1] + e[1:])
+        return mid
 
     def segment_of(self, x_m: float) -> int:
         """Index of the segment containing ``x_m``; positions outside clamp to the end segments."""
@@ -457,15 +476,31 @@ class SwitchedBank:
     grid: SegmentGrid
 
     @classmethod
-    def build(cls, cp, Ts: float, grid: SegmentGrid | None = None) -> SwitchedBank:
-        """Build the bank for machine parameters ``cp`` at sampling period ``Ts`` [s]."""
+    def build(cls, cp: ControlParams, Ts: float, grid: SegmentGrid | None = None) -> SwitchedBank:
+        """Build the bank for machine parameters ``cp`` at sampling period ``Ts`` [s].
+
+        Parameters
+        ----------
+        cp : ControlParams
+            Lumped machine parameters.
+        Ts : float
+            Sampling period [s].
+        grid : SegmentGrid, optional
+            Head-position segments; Yuan's 23 over [-0.055, 0.055] m by default.
+        """
         grid = grid or SegmentGrid()
         head = build_head_model(cp, Ts)
         beams = tuple(build_beam_model(cp, float(x), Ts) for x in grid.centres)
         return cls(head=head, beams=beams, grid=grid)
 
     def beam_for(self, x_m: float) -> tuple[int, AxisModel]:
-        """The active segment index and beam model for head position ``x_m`` [m]."""
+        """The active segment index and beam model for head position ``x_m`` [m].
+
+        Parameters
+        ----------
+        x_m : float
+            Head position on the beam [m].
+        """
         s = self.grid.segment_of(x_m)
         return s, self.beams[s]
 
@@ -497,7 +532,8 @@ def head_residual(
     s = model.plant_scale
     a = np.asarray(xi, float) / s
     b = np.asarray(xi_next, float) / s
-    return b - model.Ad @ a - model.Bd @ np.atleast_1d(u)
+    r: np.ndarray = b - model.Ad @ a - model.Bd @ np.atleast_1d(u)
+    return r
 
 
 def beam_residual(
@@ -511,4 +547,5 @@ def beam_residual(
     s = model.plant_scale
     a = np.asarray(xi, float) / s
     b = np.asarray(xi_next, float) / s
-    return b - model.Ad @ a - model.Bd @ np.asarray(u, float) - model.Bd_known[:, 0] * f_x
+    r: np.ndarray = b - model.Ad @ a - model.Bd @ np.asarray(u, float) - model.Bd_known[:, 0] * f_x
+    return r

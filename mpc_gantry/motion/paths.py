@@ -6,7 +6,7 @@ is the beam axis (``y_N``); every length is in metres. A :class:`ToolPath` is a 
 
 The contour error of a point is its Euclidean distance to the path (the nearest point of the whole
 path, not the time-stamped reference point), computed exactly segment by segment in
-:meth:`Path.distance`.
+:meth:`ToolPath.distance`.
 
 Builders reproduce the papers' test paths (see ``docs/references.md``):
 
@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mpc_gantry.errors import InputError
+from mpc_gantry.validation import check_int, check_number
 
 __all__ = [
     "JOIN_TOL",
@@ -50,6 +51,7 @@ FloatArray = NDArray[np.float64]
 
 
 def _finite_point(value: Any, field_name: str) -> FloatArray:
+    """A point (x, y) [m] of two finite coordinates, as a float array of shape (2,)."""
     try:
         p = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -57,16 +59,6 @@ def _finite_point(value: Any, field_name: str) -> FloatArray:
     if p.shape != (2,) or not np.all(np.isfinite(p)):
         raise InputError(field_name, value, "a pair of finite numbers (x, y) in m")
     return p
-
-
-def _finite_scalar(value: Any, field_name: str, allowed: str) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise InputError(field_name, value, allowed) from None
-    if not math.isfinite(x):
-        raise InputError(field_name, value, allowed)
-    return x
 
 
 def _as_s(s: ArrayLike) -> tuple[FloatArray, bool]:
@@ -116,7 +108,13 @@ class Line:
         return self.p1
 
     def point(self, s: ArrayLike) -> FloatArray:
-        """Point(s) at local arc length ``s`` [m] (clipped to the segment), shape (n, 2) [m]."""
+        """Point(s) at local arc length ``s`` [m] (clipped to the segment), shape (n, 2) [m].
+
+        Parameters
+        ----------
+        s : array_like
+            Local arc length along the segment [m]; scalar or 1-D.
+        """
         s_arr, _ = _as_s(s)
         s_arr = np.clip(s_arr, 0.0, self._len)
         # Interpolate from the nearer end so the end points are reproduced exactly.
@@ -126,24 +124,48 @@ class Line:
         return np.where(lam <= 0.5, self.p0[None, :] + lam * d, self.p1[None, :] - (1.0 - lam) * d)
 
     def tangent(self, s: ArrayLike) -> FloatArray:
-        """Unit tangent(s) at local arc length ``s``, shape (n, 2) [-]."""
+        """Unit tangent(s) at local arc length ``s``, shape (n, 2) [-].
+
+        Parameters
+        ----------
+        s : array_like
+            Local arc length [m]; scalar or 1-D.
+        """
         s_arr, _ = _as_s(s)
         return np.broadcast_to(self._dir, (s_arr.size, 2)).copy()
 
     def curvature(self, s: ArrayLike) -> FloatArray:
-        """Signed curvature [1/m] (zero on a line), shape (n,)."""
+        """Signed curvature [1/m] (zero on a line), shape (n,).
+
+        Parameters
+        ----------
+        s : array_like
+            Local arc length [m]; scalar or 1-D.
+        """
         s_arr, _ = _as_s(s)
         return np.zeros(s_arr.size)
 
     def distance(self, points: FloatArray) -> FloatArray:
-        """Exact Euclidean distance [m] from ``points`` (n, 2) [m] to the closed segment."""
+        """Exact Euclidean distance [m] from ``points`` (n, 2) [m] to the closed segment.
+
+        Parameters
+        ----------
+        points : ndarray, shape (n, 2)
+            Points in the machine frame [m].
+        """
         d = points - self.p0[None, :]
         lam = np.clip(d @ self._dir, 0.0, self._len)
         foot = self.p0[None, :] + lam[:, None] * self._dir[None, :]
         return np.hypot(points[:, 0] - foot[:, 0], points[:, 1] - foot[:, 1])
 
     def closest(self, points: FloatArray) -> FloatArray:
-        """Local arc length [m] of the nearest point of the segment to each of ``points``."""
+        """Local arc length [m] of the nearest point of the segment to each of ``points``.
+
+        Parameters
+        ----------
+        points : ndarray, shape (n, 2)
+            Points in the machine frame [m].
+        """
         return np.clip((points - self.p0[None, :]) @ self._dir, 0.0, self._len)
 
     def bounding_box(self) -> tuple[FloatArray, FloatArray]:
@@ -175,11 +197,9 @@ class Arc:
 
     def __init__(self, center: ArrayLike, radius: float, theta0: float, sweep: float):
         c = _finite_point(center, "Arc.center")
-        rho = _finite_scalar(radius, "Arc.radius", "a finite radius > 0 in m")
-        if not rho > 0.0:
-            raise InputError("Arc.radius", radius, "a finite radius > 0 in m")
-        th0 = _finite_scalar(theta0, "Arc.theta0", "a finite angle in rad")
-        sw = _finite_scalar(sweep, "Arc.sweep", "a finite nonzero signed angle in rad")
+        rho = check_number("Arc.radius", radius, unit="m", low=0.0, low_open=True)
+        th0 = check_number("Arc.theta0", theta0, unit="rad")
+        sw = check_number("Arc.sweep", sweep, unit="rad")
         if sw == 0.0:
             raise InputError("Arc.sweep", sweep, "a finite nonzero signed angle in rad")
         object.__setattr__(self, "center", c)
@@ -203,35 +223,60 @@ class Arc:
     @property
     def start(self) -> FloatArray:
         """Start point [m]."""
-        return self.point(0.0)[0]
+        p: FloatArray = self.point(0.0)[0]
+        return p
 
     @property
     def end(self) -> FloatArray:
         """End point [m]."""
-        return self.point(self.length)[0]
+        p: FloatArray = self.point(self.length)[0]
+        return p
 
     def point(self, s: ArrayLike) -> FloatArray:
-        """Point(s) at local arc length ``s`` [m] (clipped to the arc), shape (n, 2) [m]."""
+        """Point(s) at local arc length ``s`` [m] (clipped to the arc), shape (n, 2) [m].
+
+        Parameters
+        ----------
+        s : array_like
+            Local arc length along the arc [m]; scalar or 1-D.
+        """
         s_arr, _ = _as_s(s)
         th = self._angle(s_arr)
-        return self.center[None, :] + self.radius * np.column_stack([np.cos(th), np.sin(th)])
+        pts: FloatArray = self.center[None, :] + self.radius * np.column_stack(
+            [np.cos(th), np.sin(th)]
+        )
+        return pts
 
     def tangent(self, s: ArrayLike) -> FloatArray:
-        """Unit tangent(s) in the direction of travel, shape (n, 2) [-]."""
+        """Unit tangent(s) in the direction of travel, shape (n, 2) [-].
+
+        Parameters
+        ----------
+        s : array_like
+            Local arc length [m]; scalar or 1-D.
+        """
         s_arr, _ = _as_s(s)
         th = self._angle(s_arr)
-        return self.direction * np.column_stack([-np.sin(th), np.cos(th)])
+        tang: FloatArray = self.direction * np.column_stack([-np.sin(th), np.cos(th)])
+        return tang
 
     def curvature(self, s: ArrayLike) -> FloatArray:
-        """Signed curvature [1/m]: +1/rho turning left (CCW), -1/rho turning right (CW)."""
+        """Signed curvature [1/m]: +1/rho turning left (CCW), -1/rho turning right (CW).
+
+        Parameters
+        ----------
+        s : array_like
+            Local arc length [m]; scalar or 1-D.
+        """
         s_arr, _ = _as_s(s)
         return np.full(s_arr.size, self.direction / self.radius)
 
-    def _in_sweep(self, phi: FloatArray) -> FloatArray:
+    def _in_sweep(self, phi: FloatArray) -> NDArray[np.bool_]:
         if abs(self.sweep) >= 2.0 * math.pi:
             return np.ones(phi.shape, dtype=bool)
         delta = np.mod(self.direction * (phi - self.theta0), 2.0 * math.pi)
-        return delta <= abs(self.sweep)
+        inside: NDArray[np.bool_] = delta <= abs(self.sweep)
+        return inside
 
     def distance(self, points: FloatArray) -> FloatArray:
         """Exact Euclidean distance [m] from ``points`` (n, 2) [m] to the arc.
@@ -239,6 +284,11 @@ class Arc:
         Inside the angular span the nearest point is the radial foot, ``| |q - c| - rho |``;
         outside it the nearest point is one of the two end points. At the centre every point of
         the arc is at distance ``rho``, which both branches return.
+
+        Parameters
+        ----------
+        points : ndarray, shape (n, 2)
+            Points in the machine frame [m].
         """
         d = points - self.center[None, :]
         r = np.hypot(d[:, 0], d[:, 1])
@@ -253,7 +303,14 @@ class Arc:
 
     def closest(self, points: FloatArray) -> FloatArray:
         """Local arc length [m] of the nearest point of the arc to each of ``points`` (the first
-        lap's foot on a multi-lap arc; the start point for the centre)."""
+
+        lap's foot on a multi-lap arc; the start point for the centre).
+
+        Parameters
+        ----------
+        points : ndarray, shape (n, 2)
+            Points in the machine frame [m].
+        """
         d = points - self.center[None, :]
         phi = np.arctan2(d[:, 1], d[:, 0])
         s_in = np.mod(self.direction * (phi - self.theta0), 2.0 * math.pi) * self.radius
@@ -369,6 +426,11 @@ class ToolPath:
     def locate(self, s: ArrayLike) -> tuple[FloatArray, NDArray[np.int64], FloatArray]:
         """Segment index and local arc length for global arc length ``s`` [m].
 
+        Parameters
+        ----------
+        s : array_like
+            Arc length along the whole path [m]; scalar or 1-D.
+
         Returns
         -------
         s : ndarray
@@ -396,19 +458,43 @@ class ToolPath:
         return out
 
     def point(self, s: ArrayLike) -> FloatArray:
-        """Point(s) on the path at arc length ``s`` [m], shape (n, 2) [m]."""
+        """Point(s) on the path at arc length ``s`` [m], shape (n, 2) [m].
+
+        Parameters
+        ----------
+        s : array_like
+            Arc length along the path [m]; scalar or 1-D.
+        """
         return self._eval(s, "point", 2)
 
     def tangent(self, s: ArrayLike) -> FloatArray:
-        """Unit tangent(s) at ``s`` (one-sided from the following segment at a joint), (n, 2)."""
+        """Unit tangent(s) at ``s`` (one-sided from the following segment at a joint), (n, 2).
+
+        Parameters
+        ----------
+        s : array_like
+            Arc length along the path [m]; scalar or 1-D.
+        """
         return self._eval(s, "tangent", 2)
 
     def normal(self, s: ArrayLike) -> FloatArray:
-        """Unit left normal(s) (tangent turned +90 degrees), shape (n, 2)."""
+        """Unit left normal(s) (tangent turned +90 degrees), shape (n, 2).
+
+        Parameters
+        ----------
+        s : array_like
+            Arc length along the path [m]; scalar or 1-D.
+        """
         return _left_normal(self.tangent(s))
 
     def curvature(self, s: ArrayLike) -> FloatArray:
-        """Signed curvature [1/m] at ``s`` (positive turning left), shape (n,)."""
+        """Signed curvature [1/m] at ``s`` (positive turning left), shape (n,).
+
+        Parameters
+        ----------
+        s : array_like
+            Arc length along the path [m]; scalar or 1-D.
+        """
         return self._eval(s, "curvature", 0)
 
     def distance(self, points: ArrayLike) -> FloatArray:
@@ -532,19 +618,16 @@ def yuan_circle(
     laps : int
         Number of full turns (>= 1).
     """
-    rho = _finite_scalar(radius, "radius", "a finite radius > 0 in m")
+    rho = check_number("radius", radius, unit="m", low=0.0, low_open=True)
     c = _finite_point(center, "center")
     for name, val in (("lead_in", lead_in), ("lead_out", lead_out)):
-        v = _finite_scalar(val, name, "a finite length > 0 in m")
-        if not v > 0:
-            raise InputError(name, val, "a finite length > 0 in m")
-    if not isinstance(laps, int | np.integer) or laps < 1:
-        raise InputError("laps", laps, "an integer >= 1")
+        check_number(name, val, unit="m", low=0.0, low_open=True)
+    n_laps = check_int("laps", laps, low=1)
     entry = c + np.array([rho, 0.0])
     return ToolPath(
         [
             Line(entry - np.array([0.0, lead_in]), entry),
-            Arc(c, rho, 0.0, 2.0 * math.pi * laps),
+            Arc(c, rho, 0.0, 2.0 * math.pi * n_laps),
             Line(entry, entry + np.array([0.0, lead_out])),
         ]
     )
@@ -583,7 +666,7 @@ def garcia_ballbar(
 
     The radius is the ballbar's 100 mm (stated twice in G); G also quotes 1.3 m/s at a 16 m/s^2
     peak, which would need rho = 1.3^2 / 16 = 0.106 m. We keep the instrument's 0.1 m and let the
-    speed follow from the limits (``reference.garcia_ballbar_limits``: sqrt(16 * 0.1) = 1.265 m/s
+    speed follow from the limits (``limits.garcia_ballbar_limits``: sqrt(16 * 0.1) = 1.265 m/s
     on the constant-speed lap, i.e. the quoted 1.3 m/s rounded). The laps are separate arcs of the
     same circle so that lap boundaries are visible in the path (they are not corners).
 
@@ -598,10 +681,9 @@ def garcia_ballbar(
     theta0 : float
         Polar angle of the start point [rad].
     """
-    rho = _finite_scalar(radius, "radius", "a finite radius > 0 in m")
-    if not isinstance(laps, int | np.integer) or laps < 1:
-        raise InputError("laps", laps, "an integer >= 1")
-    th0 = _finite_scalar(theta0, "theta0", "a finite angle in rad")
+    rho = check_number("radius", radius, unit="m", low=0.0, low_open=True)
+    n_laps = check_int("laps", laps, low=1)
+    th0 = check_number("theta0", theta0, unit="rad")
     return ToolPath(
-        [Arc(center, rho, th0 - 2.0 * math.pi * k, -2.0 * math.pi) for k in range(laps)]
+        [Arc(center, rho, th0 - 2.0 * math.pi * k, -2.0 * math.pi) for k in range(n_laps)]
     )
