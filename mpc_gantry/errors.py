@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from typing import Any
 
+__all__ = ["CacheError", "InputError", "NotCertifiableError"]
+
 
 class InputError(ValueError):
     """Bad user input: names the field, the value and what is allowed.

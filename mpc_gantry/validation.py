@@ -132,7 +132,7 @@ def check_int(
         allowed = f"an integer <= {high}"
     else:
         allowed = "an integer"
-    ok = is_number(value) and float(value) == int(value)
+    ok = is_number(value) and math.isfinite(float(value)) and float(value) == int(value)
     if not ok:
         raise InputError(field, value, allowed, source)
     n = int(value)
