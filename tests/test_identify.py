@@ -10,8 +10,10 @@ anti-resonance within 0.5 Hz of the true plant's at both head positions and on b
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -403,3 +405,24 @@ def test_cli_experiments_writes_programs(tmp_path):
     data = np.loadtxt(tmp_path / "rotation_hold_0_program.csv", delimiter=",", comments="#")
     # y_1 = -L sin(theta), y_2 = +L sin(theta): opposite drive references
     np.testing.assert_allclose(data[:, 2], -data[:, 3])
+
+
+@pytest.mark.parametrize("fixture", ["laser", "etel"])
+def test_the_identified_file_declares_ranges_that_contain_the_true_machine(fixture, request,
+                                                                          tmp_path):
+    true, _, _, res = request.getfixturevalue(fixture)
+    unc = res.document["uncertainty"]
+    assert {"Me", "Mt", "J0", "kr"} <= set(unc)
+    identified = res.machine()
+    assert identified.uncertainty.parameters  # loaded and validated with the file
+    box = identified.uncertainty.box(dataclasses.asdict(identified.control_params()))
+    cp_true = true.control_params()
+    for k, (lo, hi) in box.items():
+        v = float(getattr(cp_true, k))
+        assert lo <= v <= hi, (k, lo, v, hi, unc[k]["source"])
+    for k in ("Me", "Mt", "J0", "kr"):
+        e = res.estimates[k]
+        half = (box[k][1] - box[k][0]) / 2
+        assert half >= (1 - 1e-9) * max(3 * e.se, 0.02 * abs(e.value))
+    text = Path(write_machine_toml(res, tmp_path / "m.toml")).read_text()
+    assert "[uncertainty]" in text

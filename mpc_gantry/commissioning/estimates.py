@@ -42,6 +42,16 @@ class IdentifySettings:
         Welch segment length of the chirp's H1 estimate [s] (frequency resolution 1/segment).
     min_coherence : float
         Chirp bins below this coherence are left out of the fit [-].
+    uncertainty_k : float
+        The declared range of an identified parameter is this many standard errors [-], but
+        at least the floor below.
+    uncertainty_floor_rigid : float
+        Floor of that range as a fraction of the value for masses, inertia and stiffness [-]:
+        a standard error covers the noise only, not the bias of the fit (the round trips of
+        ``docs/identification.md`` recover these to 2 %).
+    uncertainty_floor_friction : float
+        The same floor for viscous and Coulomb friction and joint damping [-] (recovered to
+        10 % in the round trips).
     """
 
     sg_window_s: float = 0.041
@@ -50,6 +60,9 @@ class IdentifySettings:
     saturation_frac: float = 1e-3
     welch_segment_s: float = 4.096
     min_coherence: float = 0.8
+    uncertainty_k: float = 3.0
+    uncertainty_floor_rigid: float = 0.02
+    uncertainty_floor_friction: float = 0.10
 
 
 @dataclass(frozen=True)

@@ -70,7 +70,7 @@ from mpc_gantry.errors import InputError
 from mpc_gantry.fileio import write_atomic
 from mpc_gantry.machine.parameters import ControlParams, Machine, machine_from_dict
 
-__all__ = ["IdentificationResult", "identify", "write_machine_toml"]
+__all__ = ["IdentificationResult", "identify", "uncertainty_table", "write_machine_toml"]
 
 #: the lumped parameters of the identified model (ControlParams names), in report order
 _LUMPED = ("Me", "Mt", "Md", "J0", "bx", "by1", "by2", "c_theta", "kr", "coulomb_x", "coulomb_y1",
@@ -314,6 +314,62 @@ def _validate(lg: MeasuredLog, cp: ControlParams, lumped: dict[str, float],
                 predicted=pred)
 
 
+#: Lumped parameters whose identified range is declared, and which floor applies to each.
+_RIGID = ("Me", "Mt", "J0", "kr")
+_FRICTION = ("bx", "by1", "by2", "c_theta", "coulomb_x", "coulomb_y1", "coulomb_y2")
+
+
+def uncertainty_table(est: dict[str, Estimate], s: IdentifySettings,
+                      nominal: ControlParams) -> dict[str, Any]:
+    """The ``[uncertainty]`` table of the identified machine: ``k`` standard errors of each
+    identified lumped parameter, with a floor (docs/identification.md).
+
+    Parameters
+    ----------
+    est : dict of str to Estimate
+        The lumped estimates.
+    s : IdentifySettings
+        ``uncertainty_k`` and the two floors.
+    nominal : ControlParams
+        The identified machine's lumped parameters (what the ranges are around). A friction
+        the machine kind does not carry (nominal 0, e.g. Coulomb friction on a Yuan-kind file)
+        gets the one-sided range ``[0, |estimate| + range]``.
+
+    Returns
+    -------
+    dict
+        Entries ``{abs, unit, source}`` in the parameters' units (loadable by
+        :func:`mpc_gantry.machine.uncertainty.parse_uncertainty`). Force constants are not
+        identifiable from current-driven data (only their ratio to the masses is): declare the
+        data sheet's tolerance by hand.
+    """
+    table: dict[str, Any] = {}
+    for k in (*_RIGID, *_FRICTION):
+        if k not in est:
+            continue
+        e = est[k]
+        floor = s.uncertainty_floor_rigid if k in _RIGID else s.uncertainty_floor_friction
+        half = max(s.uncertainty_k * e.se, floor * abs(e.value))
+        if half <= 0:
+            continue
+        which = "k se" if s.uncertainty_k * e.se >= floor * abs(e.value) else "floor"
+        nom = float(getattr(nominal, k))
+        # the file's nominal may differ from the estimate (a native parameter shared by two
+        # lumped ones, e.g. one b_y for both drives): the range must still reach the estimate
+        half += abs(e.value - nom) if nom != 0.0 else 0.0
+        rng: float | list[float] = float(half)
+        if nom == 0.0:
+            rng = [0.0, float(abs(e.value) + half)]
+        elif k in _FRICTION and nom - half < 0:
+            rng = [-nom, float(half)]  # a friction reaches zero, not below
+        elif nom - half <= 0:
+            continue  # not determined well enough to bound: refused elsewhere (5 % rule)
+        table[k] = {"abs": rng, "unit": e.unit, "source": (
+            f"identified: {s.uncertainty_k:g} standard errors ({e.se:.3g} {e.unit}) with a "
+            f"floor of {floor:.0%} of the value; {which} used; from {e.experiment}")}
+    return table
+
+
 def identify(logs: list[MeasuredLog], base: Machine, name: str | None = None,
              validation_logs: list[MeasuredLog] | None = None,
              settings: IdentifySettings | None = None) -> IdentificationResult:
@@ -366,6 +422,12 @@ def identify(logs: list[MeasuredLog], base: Machine, name: str | None = None,
     _require_determined(est)
     native = native_estimates(base, est)
     doc = machine_document(base, native, name or f"{base.name}_identified")
+    try:
+        nominal = machine_from_dict(doc, source="<identified>").control_params()
+    except InputError:
+        nominal = None  # refused below, with the advice
+    if nominal is not None:
+        doc["uncertainty"] = uncertainty_table(est, s, nominal)
     # nonsense guard: the document must pass the loader's plausibility checks
     try:
         machine_from_dict(doc, source="<identified>")

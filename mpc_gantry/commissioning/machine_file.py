@@ -203,4 +203,15 @@ def machine_toml_text(document: dict[str, Any]) -> str:
     for k, e in document["params"].items():
         lines.append(f"{k} = {{ value = {e['value']!r}, unit = {_toml_string(e['unit'])}, "
                      f"source = {_toml_string(e['source'])} }}")
+    unc = document.get("uncertainty") or {}
+    if unc:
+        lines += ["", "# Declared uncertainty of the lumped parameters (k standard errors with a "
+                  "floor; see", "# docs/identification.md). Force constants are not identifiable "
+                  "from current-driven data:", "# add the data sheet's tolerance (kx, ky) by hand.",
+                  "[uncertainty]"]
+        for k, e in unc.items():
+            rng = e["abs"]
+            rng_text = repr(rng) if not isinstance(rng, list) else f"[{rng[0]!r}, {rng[1]!r}]"
+            lines.append(f"{k} = {{ abs = {rng_text}, unit = {_toml_string(e['unit'])}, "
+                         f"source = {_toml_string(e['source'])} }}")
     return "\n".join(lines) + "\n"
