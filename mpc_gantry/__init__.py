@@ -69,6 +69,7 @@ _EXPORTS: dict[str, str] = {
     "certify": "mpc_gantry.workflows.certification",
     "Certification": "mpc_gantry.workflows.certification",
     "smallest_tolerance": "mpc_gantry.workflows.certification",
+    "robustness_margin": "mpc_gantry.workflows.margin",
     "run_campaign": "mpc_gantry.workflows.campaign",
     "CampaignSettings": "mpc_gantry.workflows.campaign",
     # commissioning
@@ -118,6 +119,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from mpc_gantry.sets.compute import SetPair, compute_pair
     from mpc_gantry.workflows.campaign import CampaignSettings, run_campaign
     from mpc_gantry.workflows.certification import Certification, certify, smallest_tolerance
+    from mpc_gantry.workflows.margin import robustness_margin
     from mpc_gantry.workflows.runs import build_plant, build_trajectory, make_controller
     from mpc_gantry.workflows.scenario import Scenario, load_scenario
     from mpc_gantry.workflows.simulation import SimulationResult, simulate

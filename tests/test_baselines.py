@@ -39,16 +39,6 @@ from mpc_gantry.workflows.simulation import simulate
 SETTLE_SAMPLES = 500  # rest samples after the move (0.5 s), so that settling is simulated too
 
 
-@pytest.fixture(scope="module")
-def etel():
-    return load_machine("etel_hgantry")
-
-
-@pytest.fixture(scope="module")
-def laser():
-    return load_machine("yuan2019_laser")
-
-
 def _padded(sc):
     return time_parameterise(build_path(sc), build_limits(sc), sc.Ts, pad=(5, SETTLE_SAMPLES))
 

@@ -42,16 +42,6 @@ def eom_garcia() -> pd.EquationsOfMotion:
     return pd.equations_of_motion(pd.garcia_native_model())
 
 
-@pytest.fixture(scope="module")
-def laser():
-    return load_machine("yuan2019_laser")
-
-
-@pytest.fixture(scope="module")
-def etel():
-    return load_machine("etel_hgantry")
-
-
 def _zero(expr) -> bool:
     return sp.simplify(sp.expand(sp.expand_trig(expr))) == 0
 

@@ -126,7 +126,7 @@ def test_summary_numbers_match_the_run(cert, written):
 
 def test_verdict_consistent_with_reasons(cert, written):
     d = json.loads(written[2].read_text())
-    verdict, reasons = judge(cert.pair, cert.result, cert.scenario, cert.bound)
+    verdict, reasons = judge(cert.pair, cert.result, cert.scenario, cert.bound, cert.machine)
     assert d["verdict"] == verdict
     assert d["reasons"] == reasons
     if d["verdict"] == "PASS":

@@ -19,7 +19,7 @@ def _cmd_certify(args: argparse.Namespace) -> int:
 
     prog = Progress(args.quiet)
     cert = certify(args.scenario, cache_dir=args.cache, progress=prog,
-                   compare=not args.no_compare, rebuild=args.rebuild)
+                   compare=not args.no_compare, rebuild=args.rebuild, margin=args.margin)
     prog.done()
     html, js = write_report(cert, args.out)
     s = cert.summary()
@@ -60,6 +60,8 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     c.add_argument("--cache", default=None, help="set-bank cache directory")
     c.add_argument("--rebuild", action="store_true", help="recompute the set bank")
     c.add_argument("--no-compare", action="store_true", help="skip the baseline runs")
+    c.add_argument("--margin", action="store_true",
+                   help="also search the robustness margin lambda* of the declared uncertainty")
     c.set_defaults(func=_cmd_certify)
 
     t = subparsers.add_parser("tolerance",

@@ -14,12 +14,12 @@ __all__ = ["register"]
 
 def _cmd_sets_build(args: argparse.Namespace) -> int:
     # the API is imported when the subcommand runs, so that ``mpc-gantry --help`` stays fast
-    from mpc_gantry.machine.parameters import load_machine
     from mpc_gantry.sets import compute_pair, save_pair
+    from mpc_gantry.workflows.runs import load_scenario_machine
     from mpc_gantry.workflows.scenario import load_scenario
 
     sc = load_scenario(args.scenario)
-    machine = load_machine(sc.machine)
+    machine = load_scenario_machine(sc)
     prog = Progress(args.quiet)
     pair = compute_pair(sc, machine, progress=prog)
     prog.done()

@@ -13,11 +13,11 @@ import numpy as np
 from mpc_gantry.cli.exit_codes import EXIT_OK
 from mpc_gantry.cli.progress import Progress
 from mpc_gantry.fileio import write_atomic
-from mpc_gantry.machine.parameters import load_machine
 from mpc_gantry.workflows.runs import (
     CONTROLLERS,
     build_plant,
     build_trajectory,
+    load_scenario_machine,
     make_controller,
 )
 from mpc_gantry.workflows.scenario import load_scenario
@@ -28,7 +28,7 @@ __all__ = ["register"]
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     sc = load_scenario(args.scenario)
-    machine = load_machine(sc.machine)
+    machine = load_scenario_machine(sc)
     traj = build_trajectory(sc)
     pair = None
     if args.controller in ("mpc", "mpc-nosets"):

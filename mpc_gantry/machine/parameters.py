@@ -24,11 +24,12 @@ reverses the orientation, hence ``theta = -Theta`` and ``y_N = X``.
 from __future__ import annotations
 
 import tomllib
-from dataclasses import dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 from mpc_gantry.errors import InputError
+from mpc_gantry.machine.uncertainty import Uncertainty, parse_uncertainty
 from mpc_gantry.validation import check_number
 
 __all__ = [
@@ -281,7 +282,7 @@ _SPEC: dict[str, dict[str, tuple[str, float, float, bool]]] = {
     },
 }
 _NATIVE = {"yuan": YuanParams, "garcia": GarciaParams}
-_TOP_KEYS = {"name", "kind", "description", "params"}
+_TOP_KEYS = {"name", "kind", "description", "params", "uncertainty"}
 _ENTRY_KEYS = {"value", "unit", "source"}
 
 
@@ -303,6 +304,12 @@ class Machine:
         Where each parameter comes from, keyed by the parameter's name.
     description : str
         Free text from the file.
+    uncertainty : Uncertainty
+        What the file declares about the machine's difference from these numbers (its
+        ``[uncertainty]`` table; none declared: an exact machine). See
+        :mod:`mpc_gantry.machine.uncertainty`.
+    uncertainty_table : dict
+        The ``[uncertainty]`` table as parsed, so that a scenario can override entries of it.
     """
 
     name: str
@@ -311,6 +318,42 @@ class Machine:
     params: YuanParams | GarciaParams
     sources: dict[str, str]
     description: str = ""
+    uncertainty: Uncertainty = field(default_factory=Uncertainty)
+    uncertainty_table: dict[str, Any] = field(default_factory=dict)
+
+    def with_uncertainty(self, unc: Uncertainty, table: dict[str, Any]) -> Machine:
+        """The same machine with another declared uncertainty.
+
+        Parameters
+        ----------
+        unc : Uncertainty
+            The validated declaration.
+        table : dict
+            The table it was parsed from.
+        """
+        from dataclasses import replace
+
+        return replace(self, uncertainty=unc, uncertainty_table=dict(table))
+
+    def with_uncertainty_overrides(self, overrides: dict[str, Any] | None,
+                                   source: str | None = None) -> Machine:
+        """The machine with entries of its ``[uncertainty]`` table replaced by ``overrides``.
+
+        A scenario's ``[uncertainty]`` table overrides the machine's entry by entry (an entry
+        replaces the machine's entry of the same key whole); the result is validated again.
+
+        Parameters
+        ----------
+        overrides : dict or None
+            The scenario's table (None or empty: the machine's own declaration).
+        source : str, optional
+            The scenario file, for messages.
+        """
+        if not overrides:
+            return self
+        table = {**self.uncertainty_table, **overrides}
+        unc = parse_uncertainty(table, asdict(self.control_params()), source)
+        return self.with_uncertainty(unc, table)
 
     def control_params(self) -> ControlParams:
         """Lumped parameters in Yuan's coordinates (see the module docstring for the mapping).
@@ -541,5 +584,7 @@ def machine_from_dict(data: dict[str, Any], source: str = "<dict>") -> Machine:
         bad = "x_min" if abs(params.x_min) > params.L else "x_max"
         raise InputError(f"params.{bad}.value", values[bad],
                          f"inside the beam, |x| <= L = {params.L:g} m", source)
-    return Machine(name=name, kind=kind, source_file=source, params=params, sources=sources,
-                   description=description)
+    machine = Machine(name=name, kind=kind, source_file=source, params=params, sources=sources,
+                      description=description)
+    unc = parse_uncertainty(data.get("uncertainty"), asdict(machine.control_params()), source)
+    return machine.with_uncertainty(unc, data.get("uncertainty") or {})

@@ -26,7 +26,7 @@ from scipy.linalg import expm
 from mpc_gantry.errors import InputError
 from mpc_gantry.models.lti import AxisModel
 
-__all__ = ["QUAD_INFLATION", "ResidualSet", "residual_set"]
+__all__ = ["QUAD_INFLATION", "ResidualSet", "measurement_extra", "residual_set"]
 
 #: Relative inflation of the numerically integrated support function (midpoint rule on a
 #: 400-cell grid of a smooth integrand has relative error far below this).
@@ -170,3 +170,32 @@ def residual_set(
         names=model.residual_names,
         units=model.residual_units,
     )
+
+
+def measurement_extra(model: AxisModel, e_plant: np.ndarray) -> np.ndarray:
+    """Residual half-widths added by measurement error, exactly propagated through ``Ad``.
+
+    The sets hold the *measured* plant state ``xi_m = xi + e`` with ``|e_i| <= e_plant_i``
+    (positions from encoders; zero where a coordinate is not measured with error). The residual
+    computed from measured states is ``r_m = r + e(k+1) - Ad e(k)``, so each coordinate of it
+    carries at most ``e_plant + |Ad| e_plant`` on top of the true residual (docs/theory.md §5):
+    the rounding of the beam angle reaches the angular rate through the stiffness entry of
+    ``Ad``, which a per-coordinate ``2 e`` would miss.
+
+    Parameters
+    ----------
+    model : AxisModel
+        The axis model (its discrete plant matrix ``Ad``, scaled units).
+    e_plant : array_like, shape (n_plant,)
+        Measurement-error bound of each plant coordinate, in the model's scaled units.
+
+    Returns
+    -------
+    ndarray, shape (n_plant,)
+        Half-widths to pass as ``extra`` to :func:`residual_set`.
+    """
+    e = np.asarray(e_plant, float)
+    n = model.Ad.shape[0]
+    if e.shape != (n,) or np.any(e < 0) or not np.all(np.isfinite(e)):
+        raise InputError("e_plant", e.tolist(), f"{n} finite non-negative half-widths")
+    return e + np.abs(model.Ad) @ e

@@ -200,8 +200,24 @@ def _section_header(cert: Any, s: dict[str, Any]) -> str:
         f" · mpc-gantry {escape(s.get('toolbox_version', ''))} · summary schema "
         f"{escape(s['schema_version'])}</p>"
         f'<div class="verdict {cls}" id="verdict" data-verdict="{escape(word)}">'
-        f'<div class="word">{escape(word)}</div>{strip}<div>{head}</div><ul>{reasons}</ul></div>'
+        f'<div class="word">{escape(word)}</div>{strip}<div>{head}</div><ul>{reasons}</ul>'
+        f"{_assumptions_box(s)}</div>"
     )
+
+
+def _assumptions_box(s: dict[str, Any]) -> str:
+    """What the certificate assumes and what it does not cover (first box of the report)."""
+    a = s.get("assumptions") or {}
+    if not a:
+        return ""
+    yes = "".join(f"<li>{escape(x)}</li>" for x in a.get("assumes", []))
+    no = "".join(f"<li>{escape(x)}</li>" for x in a.get("does_not_cover", []))
+    lam = s.get("robustness_margin")
+    lam_txt = ("not computed (run <code>mpc-gantry margin</code>)" if lam is None
+               else f"certified for {fmt_num(lam, 1.0, '.3g')} &times; the declared uncertainty")
+    return (f'<div class="assumptions" id="assumptions"><b>This certificate assumes:</b>'
+            f"<ul>{yes}</ul><b>It does not cover:</b><ul>{no}</ul>"
+            f"<p>Robustness margin: {lam_txt}.</p></div>")
 
 
 def _section_cut(cert: Any, s: dict[str, Any]) -> str:
@@ -410,6 +426,7 @@ def _section_disturbance(cert: Any, s: dict[str, Any]) -> str:
         "outside W.</p>"
         + table(["set", "as used in the set computation", "worst realised [% of W]",
                   "inside W"], rows, (2,))
+        + _budget_table(s)
         + "<h3>Residual sets W (discrete, scaled units)</h3>"
         + table(["axis", "models", "facets", "coordinates", "per-sample terms added"],
                  res_rows, (1,))
@@ -493,6 +510,20 @@ def _section_events(cert: Any, s: dict[str, Any]) -> str:
 
 def _section_plots(plots: list[Plot]) -> str:
     return '<h2 id="plots">Plots</h2>' + "".join(figure_html(p) for p in plots)
+
+
+def _budget_table(s: dict[str, Any]) -> str:
+    """The force budget W was derived from: one row per term, then the totals."""
+    rows = s.get("w_budget") or []
+    if not rows:
+        return ""
+    body = [[escape(r["axis"]), escape(r["term"]), fmt_num(r["value"]), escape(r["unit"]),
+             escape(r["source"])] for r in rows]
+    return ("<h3>Force budget (where W comes from)</h3><p>Every effect the control-oriented "
+            "models leave out, bounded over the declared uncertainty, the input limits and the "
+            "envelope of the sets' state constraints (docs/theory.md §5); the totals are the "
+            "continuous disturbance bounds above. No hand-set margin enters.</p>"
+            + table(["channel", "term", "bound", "unit", "from"], body, (2,)))
 
 
 def render_html(cert: Any, summary: dict[str, Any], plots: list[Plot]) -> str:

@@ -31,7 +31,9 @@ from .problems import (
     beam_problem_for,
     design_inputs,
     design_key,
+    encoder_error,
     head_problem_for,
+    scenario_budget,
     scenario_models,
 )
 
@@ -207,8 +209,9 @@ def _stored_axis(
 def load_pair(directory: str | Path, scenario: SetScenario, machine: Machine) -> SetPair:
     """Load a bank written by :func:`save_pair` for this scenario and machine.
 
-    The axis problems are rebuilt from the scenario (with the stored allocation and the stored
-    bounds on the head disturbance and the head force) and compared with what the bank holds.
+    The axis problems are rebuilt from the scenario (with the stored allocation, the force
+    budget the scenario and machine imply, and the stored bound on the head force) and
+    compared with what the bank holds.
 
     Parameters
     ----------
@@ -236,8 +239,10 @@ def load_pair(directory: str | Path, scenario: SetScenario, machine: Machine) ->
                                 f"{key[:12]})")
     sm = scenario_models(scenario, machine)
     alloc = Allocation(**meta["allocation"])
-    hp = head_problem_for(scenario, sm, alloc, meta["head"]["info"]["w_head_m_s2"])
-    bp = beam_problem_for(scenario, sm, alloc, meta["beam"]["info"]["f_bar_N"])
+    budget = scenario_budget(scenario, machine, sm)
+    e_meas = encoder_error(machine)
+    hp = head_problem_for(scenario, sm, alloc, budget, e_meas)
+    bp = beam_problem_for(scenario, sm, alloc, meta["beam"]["info"]["f_bar_N"], budget, e_meas)
     certs = {c.metadata["caller"]["axis"] + str(c.metadata["caller"]["segment"]): c
              for c in bank.certificates}
     return SetPair(
@@ -248,6 +253,7 @@ def load_pair(directory: str | Path, scenario: SetScenario, machine: Machine) ->
         consistency=Consistency(checks=meta["consistency"]),
         key=key,
         grid=sm.grid,
+        budget=budget,
     )
 
 

@@ -3,15 +3,15 @@
 :func:`compute_pair` computes the head set first (its largest speed bounds the known head force
 the beam sees), then the beam set shared by every segment model, runs the independent verifier of
 :mod:`invariant_sets.verify` on every model (the verifier is the arbiter: a model that fails it is
-added to the computation before recomputing), bounds the terms each axis charged to its margins
-from the other axis' computed set (:func:`check_consistency`, docs/theory.md §5) and returns the
+added to the computation before recomputing), re-derives the force budget from the extents of
+the computed sets and checks that the budget the sets were computed for covers it
+(:func:`check_consistency`, docs/theory.md §5), and returns the
 certified bounds of the budget (docs/theory.md §4). Nothing unverified is returned, except by the
 existence trials of the tolerance search (``verify_sets=False``), which never store a set.
 """
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -29,19 +29,21 @@ from invariant_sets import (
     verify_rci,
 )
 from mpc_gantry.errors import NotCertifiableError
-from mpc_gantry.machine.parameters import ControlParams, Machine
+from mpc_gantry.machine.parameters import Machine
 from mpc_gantry.models.budget import Allocation, CertifiedBounds, allocate, certified_bounds
+from mpc_gantry.models.force_budget import CHANNELS, Envelope, ForceBudget, force_budget
 from mpc_gantry.models.lti import MM_S, UM, SegmentGrid
 
 from .problems import (
+    THETA_DOT_CAP,
     AxisProblem,
     SetScenario,
-    SetSettings,
     beam_problem_for,
     design_key,
-    head_disturbance_bound,
+    encoder_error,
     head_force_bound,
     head_problem_for,
+    scenario_budget,
     scenario_models,
     tracking_gain,
 )
@@ -51,6 +53,7 @@ __all__ = [
     "Consistency",
     "SetPair",
     "check_consistency",
+    "set_envelope",
     "compute_axis",
     "compute_pair",
     "set_extent",
@@ -317,6 +320,8 @@ class SetPair:
         Hash of everything that went into the computation (cache key).
     grid : SegmentGrid
         The head-position segments of the beam models.
+    budget : ForceBudget or None
+        The force budget the sets' W was computed from (None only for a pair built by hand).
     """
 
     head: AxisSet
@@ -326,6 +331,7 @@ class SetPair:
     consistency: Consistency
     key: str
     grid: SegmentGrid
+    budget: ForceBudget | None = None
 
 
 def compute_pair(
@@ -365,15 +371,19 @@ def compute_pair(
     ey = tol.eps_y if eps_y is None else eps_y
     sm = scenario_models(scenario, machine)
     cp, grid = sm.cp, sm.grid
-    alloc = allocate(ex, ey, st.theta_level, cp.d, cp.L, cp.encoder_m, sm.x_abs)
+    e_meas = encoder_error(machine)
+    # The budget's quantisation argument q/2 becomes the whole reading error q/2 + n_bar.
+    q_eff = 2.0 * e_meas
+    alloc = allocate(ex, ey, st.theta_level, cp.d, cp.L, q_eff, sm.x_abs)
+    budget = scenario_budget(scenario, machine, sm)
     say("head-axis set")
-    head = compute_axis(head_problem_for(scenario, sm, alloc, head_disturbance_bound(cp, st)),
+    head = compute_axis(head_problem_for(scenario, sm, alloc, budget, e_meas),
                         st.algorithm, st.grow_iterations, verify_sets)
     f_bar = head_force_bound(cp, head.extents["x_dot_m"] * MM_S)
     say(f"beam-axes set ({grid.count} segment models)")
-    beam = compute_axis(beam_problem_for(scenario, sm, alloc, f_bar), st.algorithm,
-                        st.grow_iterations, verify_sets)
-    consistency = check_consistency(cp, grid, head, beam, st)
+    beam = compute_axis(beam_problem_for(scenario, sm, alloc, f_bar, budget, e_meas),
+                        st.algorithm, st.grow_iterations, verify_sets)
+    consistency = check_consistency(machine, budget, head, beam)
     if not consistency.ok:
         bad = [k for k, c in consistency.checks.items() if not c["ok"]]
         raise NotCertifiableError(
@@ -385,7 +395,7 @@ def compute_pair(
         ey_set_max=_ey_extent(beam, grid) * UM,
         d=cp.d,
         L=cp.L,
-        q=cp.encoder_m,
+        q=q_eff,
         x_abs_max=sm.x_abs,
     )
     return SetPair(
@@ -396,6 +406,7 @@ def compute_pair(
         consistency=consistency,
         key=design_key(scenario, machine),
         grid=grid,
+        budget=budget,
     )
 
 
@@ -409,55 +420,59 @@ def _ey_extent(beam: AxisSet, grid: SegmentGrid) -> float:
     return ey_max
 
 
-def check_consistency(
-    cp: ControlParams, grid: SegmentGrid, head: AxisSet, beam: AxisSet, st: SetSettings
-) -> Consistency:
-    """Bound the terms each axis charged to its margins from the other axis' computed set.
-
-    Head margin covers ``|x_m| theta_dot^2 + |y_ddot_N| |sin theta|``; the beam margin covers the
-    segment mismatch ``Me |x_m - x_bar_m| (|theta_ddot|, |y_ddot_N|)``, the Coriolis terms
-    ``2 Me |x_dot_m theta_dot| (1 + |x_m|)``, ``Me d theta_dot^2``, ``Me |sin theta| |x_ddot_m|``
-    and the variation of the held head force ``bx |x_ddot_m| Ts`` (times ``d`` on the torque).
+def set_envelope(used: Envelope, head: AxisSet, beam: AxisSet, e_theta: float) -> Envelope:
+    """The operating envelope the computed sets imply (their extents; contract and geometry as
+    in the envelope the budget used).
 
     Parameters
     ----------
-    cp : ControlParams
-        Machine parameters.
-    grid : SegmentGrid
-        Head-position segments.
+    used : Envelope
+        The envelope the budget was bounded over.
     head, beam : AxisSet
         The computed sets.
-    st : SetSettings
-        The scenario's set settings (contract and margins).
+    e_theta : float
+        Error bound of the measured angle the sets hold [rad].
     """
-    x_abs = max(abs(grid.lo), abs(grid.hi))
-    half_seg = 0.5 * (grid.hi - grid.lo) / grid.count
-    th = beam.extents["theta"] * UM
-    thd = beam.extents["theta_dot"] * MM_S
-    xd = head.extents["x_dot_m"] * MM_S
-    ydd = (2 * cp.ky * cp.iy_max + (cp.by1 + cp.by2) * 1.0) / cp.Mt  # drive authority bound
-    xdd = (cp.kx * cp.ix_max + cp.bx * xd) / cp.Me + st.w_contract
-    thdd = st.w_contract / cp.d
-    head_terms = x_abs * thd**2 + ydd * abs(math.sin(th))
-    f1 = cp.Me * half_seg * thdd + 2 * cp.Me * xd * thd + cp.Me * cp.d * thd**2 + cp.Me * th * xdd
-    f2 = (
-        cp.Me * half_seg * ydd
-        + 2 * cp.Me * xd * thd * x_abs
-        + cp.Me * (2 * x_abs * half_seg) * thdd
-        + cp.d * cp.bx * xdd * head.problem.models[0].Ts
+    return Envelope(
+        x_abs=used.x_abs,
+        half_segment=used.half_segment,
+        x_dot=head.extents["x_dot_m"] * MM_S,
+        y_dot=beam.extents["y_dot_N"] * MM_S,
+        theta=beam.extents["theta"] * UM + e_theta,
+        theta_dot=min(beam.extents["theta_dot"], THETA_DOT_CAP) * MM_S,
+        d_theta_ddot=used.d_theta_ddot,
+        Ts=used.Ts,
+        source="the computed sets' extents",
     )
-    checks = {
-        "head margin >= nonlinear terms": {
-            "assumed": st.head_margin, "implied": head_terms, "unit": "m/s^2",
-            "ok": head_terms <= st.head_margin,
-        },
-        "beam margin F_d1 >= nonlinear terms": {
-            "assumed": st.beam_margin[0], "implied": f1, "unit": "N",
-            "ok": f1 <= st.beam_margin[0],
-        },
-        "beam margin F_d2 >= nonlinear terms": {
-            "assumed": st.beam_margin[1], "implied": f2, "unit": "N m",
-            "ok": f2 <= st.beam_margin[1],
-        },
-    }
+
+
+def check_consistency(
+    machine: Machine, budget: ForceBudget, head: AxisSet, beam: AxisSet
+) -> Consistency:
+    """The fixed-point check: the budget the sets were computed for covers the budget their
+    own extents imply (docs/theory.md §5).
+
+    The head set's W depends on the beam's angle and rate, the beam's on the head's speed, and
+    both on the speeds the sets allow. The budget was bounded over an envelope; re-bounded over
+    the extents of the computed sets, no channel may come out larger.
+
+    Parameters
+    ----------
+    machine : Machine
+        The machine with its declared uncertainty.
+    budget : ForceBudget
+        The budget the sets' W was computed from.
+    head, beam : AxisSet
+        The computed sets.
+    """
+    cp = machine.control_params()
+    env = set_envelope(budget.envelope, head, beam, encoder_error(machine) / cp.L)
+    implied = force_budget(cp, machine.uncertainty, env,
+                           budget.safety_factor)
+    checks = {}
+    for axis, unit in CHANNELS.items():
+        used, need = budget.total(axis), implied.total(axis)
+        checks[f"budget {axis} covers the sets' own envelope"] = {
+            "assumed": used, "implied": need, "unit": unit, "ok": need <= used * (1 + 1e-12),
+        }
     return Consistency(checks=checks)

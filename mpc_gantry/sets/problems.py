@@ -37,7 +37,8 @@ from mpc_gantry import __version__
 from mpc_gantry.errors import NotCertifiableError
 from mpc_gantry.machine.parameters import ControlParams, Machine
 from mpc_gantry.models.budget import Allocation
-from mpc_gantry.models.disturbance import ResidualSet, residual_set
+from mpc_gantry.models.disturbance import ResidualSet, measurement_extra, residual_set
+from mpc_gantry.models.force_budget import Envelope, ForceBudget, force_budget
 from mpc_gantry.models.lti import MM_S, UM, AxisModel, SegmentGrid, SwitchedBank
 
 __all__ = [
@@ -53,7 +54,11 @@ __all__ = [
     "beam_problem_for",
     "design_inputs",
     "design_key",
-    "head_disturbance_bound",
+    "SPEED_CAP_MARGIN",
+    "THETA_DOT_CAP",
+    "apriori_envelope",
+    "encoder_error",
+    "scenario_budget",
     "head_force_bound",
     "head_problem",
     "head_problem_for",
@@ -63,7 +68,12 @@ __all__ = [
 ]
 
 #: Version of what goes into the design key (bump when the set problem changes meaning).
-SCHEMA_VERSION = 1
+#: 2: W from the force budget and the exact measurement-error propagation (no hand margins).
+SCHEMA_VERSION = 2
+#: The sets bound each axis' speed by the reference limit plus this [m/s].
+SPEED_CAP_MARGIN = 0.5
+#: The beam set bounds the angular rate by this [mrad/s].
+THETA_DOT_CAP = 200.0
 
 
 # ---- what the set layer needs of a scenario ------------------------------------------------
@@ -112,10 +122,7 @@ class SetSettings(_Dataclass, Protocol):
     def w_contract(self) -> float: ...
 
     @property
-    def head_margin(self) -> float: ...
-
-    @property
-    def beam_margin(self) -> tuple[float, float]: ...
+    def safety_factor(self) -> float: ...
 
     @property
     def algorithm(self) -> str: ...
@@ -162,6 +169,7 @@ def design_inputs(scenario: SetScenario, machine: Machine) -> dict[str, Any]:
         "feed": asdict(scenario.feed),
         "tolerance": asdict(scenario.tolerance),
         "sets": asdict(scenario.sets),
+        "uncertainty": machine.uncertainty.to_dict(),
     }
 
 
@@ -303,7 +311,7 @@ def tracking_gain(
 
 def head_problem(
     cp: ControlParams, model: AxisModel, alloc: Allocation, v_max: float, a_max: float,
-    w_head: float,
+    w_head: float, e_meas: float,
 ) -> AxisProblem:
     """The head-axis set problem.
 
@@ -319,9 +327,12 @@ def head_problem(
         Reference limits of the head axis [m/s], [m/s^2].
     w_head : float
         Bound on the continuous head disturbance ``|F_dx|`` [m/s^2].
+    e_meas : float
+        Bound on the error of one encoder reading, ``q/2 + n_bar`` [m].
     """
-    q_um = cp.encoder_m / UM
-    res = residual_set(model, np.array([w_head]), extra=np.array([q_um, 0.0]))
+    e_um = e_meas / UM
+    res = residual_set(model, np.array([w_head]),
+                       extra=measurement_extra(model, np.array([e_um, 0.0])))
     U_A = np.array([[1.0], [-1.0]])
     U_b = np.array([cp.ix_max, cp.ix_max])
     sys = LinearSystem(
@@ -335,7 +346,7 @@ def head_problem(
         U_A=U_A,
         U_b=U_b,
     )
-    v_cap = (v_max + 0.5) / MM_S
+    v_cap = (v_max + SPEED_CAP_MARGIN) / MM_S
     S_A, S_b = _box_rows([0, 1], [alloc.eps_x_set / UM, v_cap], 3)
     C_A, C_b = _box_rows([2], [v_max / MM_S], 3)
     # Weights relative to the input limit (Bryson's rule), so that amperes and newtons machines
@@ -404,16 +415,6 @@ def _theta_ddot_w_margin(model: AxisModel, res: ResidualSet, w_box: np.ndarray, 
     return d * (direct + via_state)
 
 
-def _beam_w_box(cp: ControlParams, beam_margin: tuple[float, float]) -> np.ndarray:
-    """Unknown generalised forces on the beam ``(F_d1 [N], F_d2 [N m])``, Coulomb included."""
-    return np.array(
-        [
-            beam_margin[0] + cp.coulomb_y1 + cp.coulomb_y2,
-            beam_margin[1] + cp.L * (cp.coulomb_y1 + cp.coulomb_y2),
-        ]
-    )
-
-
 def _beam_systems(
     cp: ControlParams, bank: SwitchedBank, a_max: float, f_bar: float,
     residuals: Sequence[ResidualSet], lim: float,
@@ -457,7 +458,8 @@ def _beam_state_constraints(
         r[1] = -x
         rows += [r, -r]
         rhs += [ey, ey]
-    Sb_A, Sb_b = _box_rows([1, 2, 3], [alloc.theta_level / UM, (v_max + 0.5) / MM_S, 200.0], 5)
+    Sb_A, Sb_b = _box_rows([1, 2, 3], [alloc.theta_level / UM, (v_max + SPEED_CAP_MARGIN) / MM_S,
+                                      THETA_DOT_CAP], 5)
     return np.vstack([np.array(rows), Sb_A]), np.concatenate([rhs, Sb_b])
 
 
@@ -469,7 +471,8 @@ def beam_problem(
     a_max: float,
     f_bar: float,
     w_contract: float,
-    beam_margin: tuple[float, float],
+    w_box: tuple[float, float],
+    e_meas: float,
 ) -> AxisProblem:
     """The beam-axes set problem, one model per segment sharing one set.
 
@@ -487,22 +490,25 @@ def beam_problem(
         Bound on the known head force ``|f_x|`` [N].
     w_contract : float
         The promise ``|d theta_ddot| <= w_contract`` [m/s^2].
-    beam_margin : (float, float)
-        Unknown generalised forces ``(F_d1 [N], F_d2 [N m])`` before Coulomb friction.
+    w_box : (float, float)
+        Bound on the unknown generalised forces ``(|F_d1| [N], |F_d2| [N m])``: the force
+        budget's totals (:mod:`mpc_gantry.models.force_budget`).
+    e_meas : float
+        Bound on the error of one encoder reading, ``q/2 + n_bar`` [m].
 
     Raises
     ------
     NotCertifiableError
         When the unknown beam disturbance alone breaks the contract.
     """
-    w_box = _beam_w_box(cp, beam_margin)
-    q_um = cp.encoder_m / UM
-    extra = np.array([q_um, 0.0, q_um / cp.L / 1.0, 0.0])  # theta from two encoders: q/L [urad]
+    w = np.array(w_box, dtype=float)
+    # y_N = (y1 + y2)/2 is known to e_meas; theta = asin((y2 - y1)/2L) to e_meas / L [urad].
+    e_plant = np.array([e_meas / UM, 0.0, e_meas / cp.L / UM, 0.0])
     residuals = []
     w_marg = 0.0
     for mdl in bank.beams:
-        res = residual_set(mdl, w_box, extra=extra)
-        w_marg = max(w_marg, _theta_ddot_w_margin(mdl, res, w_box, cp.d))
+        res = residual_set(mdl, w, extra=measurement_extra(mdl, e_plant))
+        w_marg = max(w_marg, _theta_ddot_w_margin(mdl, res, w, cp.d))
         residuals.append(res)
     lim = w_contract - w_marg
     if lim <= 0:
@@ -530,7 +536,7 @@ def beam_problem(
         K_a=K_a,
         gain_design=GainDesign(centre, 2, 4, Q, R),
         info={
-            "w_box_N_Nm": w_box.tolist(),
+            "w_box_N_Nm": w.tolist(),
             "f_bar_N": f_bar,
             "a_max": a_max,
             "v_max": v_max,
@@ -583,9 +589,54 @@ def scenario_models(scenario: SetScenario, machine: Machine) -> ScenarioModels:
     return ScenarioModels(cp=cp, grid=grid, bank=SwitchedBank.build(cp, scenario.Ts, grid))
 
 
-def head_disturbance_bound(cp: ControlParams, st: SetSettings) -> float:
-    """``|F_dx|`` the head set is computed for: contract + margin + Coulomb [m/s^2]."""
-    return st.w_contract + st.head_margin + cp.coulomb_x / cp.Me
+def encoder_error(machine: Machine) -> float:
+    """Bound on the error of one encoder reading [m]: half the step plus the declared noise."""
+    return 0.5 * machine.control_params().encoder_m + machine.uncertainty.noise_bound_m
+
+
+def apriori_envelope(scenario: SetScenario, sm: ScenarioModels, e_meas: float) -> Envelope:
+    """The operating envelope the state constraints of the sets impose (sound a priori: a set
+    lies inside its constraints, so its extents never exceed these).
+
+    Parameters
+    ----------
+    scenario : SetScenario
+        Feed limits, contract and angle level.
+    sm : ScenarioModels
+        Models and segment grid.
+    e_meas : float
+        Encoder error bound [m] (the angle the sets hold is measured).
+    """
+    st = scenario.sets
+    v_x, v_y = scenario.feed.v_max
+    g = sm.grid
+    return Envelope(
+        x_abs=sm.x_abs,
+        half_segment=0.5 * (g.hi - g.lo) / g.count,
+        x_dot=v_x + SPEED_CAP_MARGIN,
+        y_dot=v_y + SPEED_CAP_MARGIN,
+        theta=st.theta_level + e_meas / sm.cp.L,
+        theta_dot=THETA_DOT_CAP * MM_S,
+        d_theta_ddot=st.w_contract,
+        Ts=scenario.Ts,
+        source="the sets' state constraints",
+    )
+
+
+def scenario_budget(scenario: SetScenario, machine: Machine, sm: ScenarioModels) -> ForceBudget:
+    """The force budget of a scenario over its a-priori envelope (docs/theory.md §5).
+
+    Parameters
+    ----------
+    scenario : SetScenario
+        The scenario (envelope, safety factor).
+    machine : Machine
+        The machine with its declared uncertainty.
+    sm : ScenarioModels
+        Models and segment grid.
+    """
+    env = apriori_envelope(scenario, sm, encoder_error(machine))
+    return force_budget(sm.cp, machine.uncertainty, env, scenario.sets.safety_factor)
 
 
 def head_force_bound(cp: ControlParams, v_head_max: float) -> float:
@@ -594,17 +645,19 @@ def head_force_bound(cp: ControlParams, v_head_max: float) -> float:
 
 
 def head_problem_for(
-    scenario: SetScenario, sm: ScenarioModels, alloc: Allocation, w_head: float
+    scenario: SetScenario, sm: ScenarioModels, alloc: Allocation, budget: ForceBudget,
+    e_meas: float,
 ) -> AxisProblem:
-    """:func:`head_problem` with the scenario's head-axis reference limits."""
+    """:func:`head_problem` with the scenario's head-axis reference limits and budget."""
     return head_problem(sm.cp, sm.bank.head, alloc, scenario.feed.v_max[0],
-                        scenario.feed.a_max[0], w_head)
+                        scenario.feed.a_max[0], budget.head_box, e_meas)
 
 
 def beam_problem_for(
-    scenario: SetScenario, sm: ScenarioModels, alloc: Allocation, f_bar: float
+    scenario: SetScenario, sm: ScenarioModels, alloc: Allocation, f_bar: float,
+    budget: ForceBudget, e_meas: float,
 ) -> AxisProblem:
-    """:func:`beam_problem` with the scenario's beam-axis limits, contract and margins."""
+    """:func:`beam_problem` with the scenario's beam-axis limits, contract and budget."""
     st = scenario.sets
     return beam_problem(sm.cp, sm.bank, alloc, scenario.feed.v_max[1], scenario.feed.a_max[1],
-                        f_bar, st.w_contract, st.beam_margin)
+                        f_bar, st.w_contract, budget.beam_box, e_meas)

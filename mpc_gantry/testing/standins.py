@@ -34,7 +34,6 @@ from typing import Any, TypeAlias
 
 import cdd
 import numpy as np
-import scipy.linalg
 from numpy.typing import NDArray
 from scipy.linalg import solve_discrete_are
 from scipy.optimize import linprog
@@ -42,6 +41,7 @@ from scipy.optimize import linprog
 from invariant_sets import LinearSystem, Polytope, VerificationResult, verify_rci
 from mpc_gantry.control.mpc import AxisMPC, PredictionModel
 from mpc_gantry.control.settings import MPCSettings
+from mpc_gantry.models.lti import zoh as lti_zoh
 
 __all__ = [
     "TS",
@@ -75,12 +75,7 @@ def zoh(Ac: FloatArray, Bc: FloatArray, ts: float = TS) -> tuple[FloatArray, Flo
     -------
     (Ad, Bd) : tuple of ndarray
     """
-    n, m = Bc.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n] = Ac
-    M[:n, n:] = Bc
-    E = scipy.linalg.expm(M * ts)
-    return E[:n, :n], E[:n, n:]
+    return lti_zoh(Ac, Bc, ts)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -55,7 +55,7 @@ from mpc_gantry.workflows.campaign_paths import PATH_KINDS, sample_path_params
 from mpc_gantry.workflows.campaign_run import Fault, RunSpec, remember_pair, run_one
 from mpc_gantry.workflows.campaign_summary import CAMPAIGN_SCHEMA_VERSION, summarise
 from mpc_gantry.workflows.certification import contour_bound_for_path
-from mpc_gantry.workflows.runs import build_path
+from mpc_gantry.workflows.runs import build_path, load_scenario_machine
 from mpc_gantry.workflows.scenario import Scenario, load_scenario
 
 if TYPE_CHECKING:
@@ -544,7 +544,7 @@ def run_campaign(
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise InputError("out_dir", str(out), "a directory (this path is a file)")
-    machine = load_machine(sc.machine)
+    machine = load_scenario_machine(sc)
     log: list[str] = []
     cache = Path(cache_dir) if cache_dir else None
     pair, origin = get_pair(sc, machine, cache)

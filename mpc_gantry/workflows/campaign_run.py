@@ -36,7 +36,7 @@ import numpy as np
 
 from mpc_gantry.errors import CacheError, InputError
 from mpc_gantry.fileio import jsonable
-from mpc_gantry.machine.parameters import Machine, load_machine
+from mpc_gantry.machine.parameters import Machine
 from mpc_gantry.motion.paths import ToolPath
 from mpc_gantry.workflows.campaign_paths import build_run_path
 from mpc_gantry.workflows.certification import contour_bound_for_path, judge
@@ -44,6 +44,7 @@ from mpc_gantry.workflows.runs import (
     build_limits,
     build_plant,
     build_trajectory,
+    load_scenario_machine,
     make_controller,
 )
 from mpc_gantry.workflows.scenario import Scenario
@@ -416,7 +417,7 @@ def run_one(spec: RunSpec, scenario: Scenario, bank_dir: str,
 
 def _run_one(spec: RunSpec, scenario: Scenario, bank_dir: str,
              env: dict[str, Any]) -> dict[str, Any]:
-    machine = load_machine(scenario.machine)
+    machine = load_scenario_machine(scenario)
     pair = _load_pair_cached(bank_dir, scenario, machine)
     path = build_run_path(spec.path_kind, spec.path_params, scenario)
     bound, _ = contour_bound_for_path(pair.bounds, path)

@@ -22,12 +22,17 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mpc_gantry import __version__
-from mpc_gantry.errors import NotCertifiableError
-from mpc_gantry.machine.parameters import Machine, load_machine
+from mpc_gantry.errors import InputError, NotCertifiableError
+from mpc_gantry.machine.parameters import Machine
 from mpc_gantry.models.budget import CertifiedBounds
 from mpc_gantry.motion.paths import ToolPath
 from mpc_gantry.motion.reference import Trajectory
-from mpc_gantry.workflows.runs import build_plant, build_trajectory, make_controller
+from mpc_gantry.workflows.runs import (
+    build_plant,
+    build_trajectory,
+    load_scenario_machine,
+    make_controller,
+)
 from mpc_gantry.workflows.scenario import Scenario, load_scenario
 from mpc_gantry.workflows.simulation import SimulationResult, simulate
 
@@ -119,6 +124,9 @@ class Certification:
         Wall time per stage [s].
     runs : dict of str to SimulationResult
         The logged run of each controller in ``comparison`` (for the report's plots).
+    margin : dict or None
+        The robustness-margin search (:func:`mpc_gantry.workflows.margin.robustness_margin`)
+        when it was asked for; None otherwise.
     """
 
     scenario: Scenario
@@ -134,6 +142,7 @@ class Certification:
     comparison: dict[str, dict[str, Any]] = field(default_factory=dict)
     timings: dict[str, float] = field(default_factory=dict)
     runs: dict[str, SimulationResult] = field(default_factory=dict)
+    margin: dict[str, Any] | None = None
 
     def summary(self) -> dict[str, Any]:
         """The JSON summary (the keys of docs/theory.md §9 and more)."""
@@ -209,11 +218,50 @@ class Certification:
             },
             "comparison": self.comparison,
             "timings_s": self.timings,
+            "uncertainty": self.uncertainty_summary(),
+            "w_budget": pair.budget.to_list() if pair.budget is not None else [],
+            "robustness_margin": (None if self.margin is None
+                                  or self.margin.get("lambda_star") is None
+                                  else float(self.margin["lambda_star"])),
+            "robustness_margin_search": self.margin,
+            "assumptions": self.assumptions(),
         }
+
+    def uncertainty_summary(self) -> dict[str, Any]:
+        """The declared uncertainty as used (``summary.json``'s ``uncertainty``)."""
+        from dataclasses import asdict
+
+        return self.machine.uncertainty.to_dict(asdict(self.machine.control_params()))
+
+    def assumptions(self) -> dict[str, list[str]]:
+        """What the certificate assumes, and what it does not cover (the report's first box)."""
+        unc = self.machine.uncertainty
+        cp = self.machine.control_params()
+        assumes = [
+            "the machine's parameters lie in the declared box"
+            + ("" if unc.parameters else " (none declared: the nominal machine file is exact)"),
+            f"every encoder reading is within q/2 + n_bar = {cp.encoder_m / 2:.3g} m + "
+            f"{unc.noise_bound_m:.3g} m of the true position",
+            "the forces the models leave out stay within the force budget (w_budget) over the "
+            "envelope of the sets' state constraints",
+            "the controller reads the drives' velocities without error (the simulated plant's "
+            "own velocities)",
+            "the input computed from sample k acts during sample k (no computation delay)",
+        ]
+        not_covered = [
+            "forces or parameter errors beyond the declared uncertainty",
+            "errors between sampling instants beyond the sampled bound",
+            "a computation delay (the declared delay must be 0 for this version)",
+        ]
+        if unc.delay.total > 0:
+            not_covered.insert(0, f"the declared computation delay of {unc.delay.total:g} "
+                                  "samples: not modelled by this version")
+        return {"assumes": assumes, "does_not_cover": not_covered}
 
 
 def judge(
-    pair: SetPair, res: SimulationResult, scenario: Scenario, bound: float
+    pair: SetPair, res: SimulationResult, scenario: Scenario, bound: float,
+    machine: Machine | None = None,
 ) -> tuple[str, list[str]]:
     """PASS/FAIL and the reasons (every failed link is listed; PASS lists what was checked).
 
@@ -227,6 +275,9 @@ def judge(
         Source of the tolerances ``eps_c``, ``eps_x``, ``eps_y`` [m].
     bound : float
         Certified contour bound for the run's path [m].
+    machine : Machine, optional
+        The machine with its declared uncertainty: the run's encoder readings are judged
+        against the declared error bound, and a declared delay fails the verdict.
 
     Returns
     -------
@@ -278,7 +329,30 @@ def judge(
     check(ach["max_abs_ex_m"] <= pair.bounds.ex and ach["max_abs_ey_m"] <= pair.bounds.ey,
           "achieved per-axis errors within the certified per-axis bounds",
           "achieved per-axis errors exceed the certified per-axis bounds")
+    if machine is not None:
+        _judge_declarations(machine, res, check)
     return ("PASS" if not fails else "FAIL"), (fails if fails else ok)
+
+
+def _judge_declarations(machine: Machine, res: SimulationResult,
+                        check: Callable[[bool, str, str], None]) -> None:
+    """The run against what the certificate assumes about the machine (docs/theory.md §10):
+    every reading within the declared error bound, and no declared effect the model omits."""
+    unc = machine.uncertainty
+    bound = 0.5 * machine.control_params().encoder_m + unc.noise_bound_m
+    err = np.asarray(res.log.get("reading_error_m", []), float)
+    if err.size:
+        n_out = int(np.sum(~(err <= bound * (1 + 1e-9) + 1e-15)))
+        check(n_out == 0,
+              f"every encoder reading within the declared bound q/2 + n_bar = {bound:.3g} m "
+              f"(worst {np.nanmax(err):.3g} m)",
+              f"{n_out} of {err.size} encoder readings outside the declared bound q/2 + n_bar = "
+              f"{bound:.3g} m (worst {np.nanmax(err) if np.any(np.isfinite(err)) else err[0]:.3g}"
+              " m): the certificate does not cover this noise")
+    check(unc.delay.total == 0,
+          "no computation delay declared",
+          f"the machine declares a computation delay of {unc.delay.total:g} samples, which "
+          "this version does not model: the certificate cannot cover it")
 
 
 def certify(
@@ -287,6 +361,7 @@ def certify(
     progress: Callable[[str, int, int], None] | None = None,
     compare: bool = True,
     rebuild: bool = False,
+    margin: bool = False,
 ) -> Certification:
     """Certify the cut of a scenario.
 
@@ -302,6 +377,9 @@ def certify(
         Also run the baselines on the same plant and path for the comparison table.
     rebuild : bool
         Recompute the set bank even when a valid cached one exists.
+    margin : bool
+        Also search the robustness margin lambda* of the declared uncertainty (several set
+        computations) and state it in the summary and the report.
 
     Raises
     ------
@@ -313,7 +391,7 @@ def certify(
     from mpc_gantry.sets import get_pair
 
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
-    machine = load_machine(sc.machine)
+    machine = load_scenario_machine(sc)
     say = progress or _silent_stage
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -340,7 +418,7 @@ def certify(
     res = simulate(build_plant(sc, machine), ctrl, traj, machine,
                    progress=_stage_progress(say, "closed loop"))
     timings["closed_loop"] = time.perf_counter() - t0
-    verdict, reasons = judge(pair, res, sc, bound)
+    verdict, reasons = judge(pair, res, sc, bound, machine)
     comparison = {"mpc": res.summary()}
     runs: dict[str, SimulationResult] = {"mpc": res}
     if compare:
@@ -370,6 +448,16 @@ def certify(
         timings=timings,
         runs=runs,
     )
+    if margin:
+        from mpc_gantry.workflows.margin import robustness_margin
+
+        t0 = time.perf_counter()
+        say("robustness margin", 0, 0)
+        try:
+            cert = dataclasses.replace(cert, margin=robustness_margin(sc))
+        except (InputError, NotCertifiableError) as exc:
+            cert = dataclasses.replace(cert, margin={"lambda_star": None, "note": str(exc)})
+        timings["margin"] = time.perf_counter() - t0
     return cert
 
 
@@ -417,7 +505,7 @@ def smallest_tolerance(
     from mpc_gantry.sets import compute_pair
 
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
-    machine = load_machine(sc.machine)
+    machine = load_scenario_machine(sc)
     say = progress or (lambda msg: None)
     ex0, ey0 = sc.tolerance.eps_x, sc.tolerance.eps_y
 

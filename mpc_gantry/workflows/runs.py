@@ -25,6 +25,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "CONTROLLERS",
+    "load_scenario_machine",
     "build_limits",
     "build_path",
     "build_plant",
@@ -34,6 +35,25 @@ __all__ = [
 
 #: Controller names :func:`make_controller` knows.
 CONTROLLERS = ("mpc", "mpc-nosets", "independent", "decoupling")
+
+def load_scenario_machine(scenario: Scenario) -> Machine:
+    """The scenario's machine with the scenario's ``[uncertainty]`` overrides applied.
+
+    Every workflow loads its machine through here, so that the certificate, the sets and the
+    campaign see the same declared uncertainty.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (its ``machine`` name or file and its ``uncertainty`` overrides).
+
+    Returns
+    -------
+    Machine
+    """
+    machine = load_machine(scenario.machine)
+    return machine.with_uncertainty_overrides(scenario.uncertainty, scenario.source_file or None)
+
 
 #: Path builders of :mod:`mpc_gantry.motion.paths` by scenario ``path.kind`` (except ``lines``).
 _PATH_BUILDERS = {

@@ -118,10 +118,10 @@ class SetSpec:
     w_contract : float
         Contract between the axes: the beam guarantees ``|d theta_ddot| <= w_contract`` [m/s^2],
         the head axis assumes it.
-    head_margin : float
-        Extra head disturbance for what the model omits [m/s^2].
-    beam_margin : tuple of float
-        Extra beam disturbance ``(F_d1 [N], F_d2 [N m])``.
+    safety_factor : float
+        The one named factor (>= 1) that scales the whole force budget of
+        :mod:`mpc_gantry.models.force_budget`; W is derived from the declared causes, there is
+        no hand-set margin (docs/theory.md §5).
     algorithm : str
         ``"grow"`` (inside-out from the RPI set), ``"rpi"`` (feedback RPI only) or ``"max"``.
     grow_iterations : int
@@ -133,8 +133,7 @@ class SetSpec:
     seg_count: int = 23
     theta_level: float = 5e-5
     w_contract: float = 4.0
-    head_margin: float = 0.3
-    beam_margin: tuple[float, float] = (10.0, 5.0)
+    safety_factor: float = 1.0
     algorithm: str = "grow"
     grow_iterations: int = 3
 
@@ -234,6 +233,9 @@ class Scenario:
         The file it was read from (not part of its hash).
     paper_result : dict
         The published figures, for comparison in the report.
+    uncertainty : dict
+        Entries that override the machine's ``[uncertainty]`` table (validated when applied to
+        the machine: :meth:`mpc_gantry.machine.parameters.Machine.with_uncertainty_overrides`).
     """
 
     name: str
@@ -248,6 +250,7 @@ class Scenario:
     plant: PlantSpec
     source_file: str = ""
     paper_result: dict = field(default_factory=dict)
+    uncertainty: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         """Plain-data form (for hashing and reports)."""
@@ -463,7 +466,13 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         raise InputError(
             "sets.segments.hi", seg_hi, f"greater than sets.segments.lo = {seg_lo}", src
         )
-    beam_margin = st.pair("beam_margin", list(d0.beam_margin), lo=-1e-300, unit="(N, N m)")
+    for gone in ("head_margin", "beam_margin"):
+        if gone in st.data:
+            raise InputError(
+                f"sets.{gone}", st.data[gone],
+                "no longer a field: W is derived from the force budget of the declared "
+                "[uncertainty] (machine file, overridable in the scenario); a named "
+                "sets.safety_factor >= 1 may scale the whole budget", src)
     sets = SetSpec(
         seg_lo=seg_lo,
         seg_hi=seg_hi,
@@ -472,8 +481,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
                               unit="rad"),
         w_contract=st.number("w_contract", d0.w_contract, lo=0.0, hi=1e3, lo_open=True,
                              unit="m/s^2"),
-        head_margin=st.number("head_margin", d0.head_margin, lo=0.0, hi=1e3, unit="m/s^2"),
-        beam_margin=beam_margin,
+        safety_factor=st.number("safety_factor", d0.safety_factor, lo=1.0, hi=100.0),
         algorithm=st.string("algorithm", d0.algorithm, choices=ALGORITHMS),
         grow_iterations=st.integer("grow_iterations", d0.grow_iterations, lo=0, hi=100),
     )
@@ -490,6 +498,11 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         constrained=mp.boolean("constrained", m0.constrained),
     )
     mp.done()
+
+    unc = top.get("uncertainty", {})
+    if not isinstance(unc, dict):
+        raise InputError("uncertainty", unc, "a table overriding entries of the machine's "
+                         "[uncertainty]", src)
 
     pl = top.table("plant", {})
     p0 = PlantSpec()
@@ -520,4 +533,5 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         plant=plant,
         source_file=src,
         paper_result=dict(paper),
+        uncertainty=dict(unc),
     )

@@ -143,6 +143,14 @@ def feedback_from(plant: Any, meas: Any, k: int, L: float) -> Feedback:
     )
 
 
+def _reading_error(meas: Any) -> float:
+    """Largest ``|read - true|`` over the three encoders of one measurement [m] (NaN stays NaN:
+    a broken reading must not look small)."""
+    err = [abs(meas.x_m - meas.x_m_true), abs(meas.y_1 - meas.y_1_true),
+           abs(meas.y_2 - meas.y_2_true)]
+    return float(np.max(err)) if np.all(np.isfinite(err)) else float("nan")
+
+
 def initial_state(traj: Trajectory, d: float) -> np.ndarray:
     """Plant at rest with the tool point on the first reference sample: ``(x_m, y_N, theta)``.
 
@@ -198,6 +206,10 @@ def simulate(
     logs: dict[str, list[Any]] = {}
     events: list[str] = []
     meas = plant.measure()
+    # The measurement error of every reading (quantisation plus noise), which the certificate
+    # bounds by q/2 + n_bar: logged so that a run can be judged against the declared bound.
+    meas_err = np.zeros(K + 1)
+    meas_err[0] = _reading_error(meas)
     fb = feedback_from(plant, meas, 0, cp.L)
     q[0], qd[0] = plant.q, plant.qd
     tool[0] = plant.end_effector()
@@ -206,6 +218,7 @@ def simulate(
         u = np.asarray(u, float)
         u_cmd[k] = u
         meas = plant.step(u)
+        meas_err[k + 1] = _reading_error(meas)
         u_app[k] = plant.applied_input()
         q[k + 1], qd[k + 1] = plant.q, plant.qd
         tool[k + 1] = plant.end_effector()
@@ -224,7 +237,7 @@ def simulate(
     e_x = p_ref[:, 0] - tool[:, 0]
     e_y = p_ref[:, 1] - tool[:, 1]
     contour = np.asarray(traj.path.distance(tool), float)
-    log: dict[str, Any] = {}
+    log: dict[str, Any] = {"reading_error_m": meas_err}
     for key, vals in logs.items():
         try:
             log[key] = np.asarray(vals)

@@ -1,0 +1,44 @@
+"""The ``margin`` subcommand: the robustness margin lambda* of a scenario's declared
+uncertainty (the largest scale of it with a verified set pair inside the tolerances)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from mpc_gantry.cli.exit_codes import EXIT_OK
+from mpc_gantry.cli.progress import Progress
+
+__all__ = ["register"]
+
+
+def _cmd_margin(args: argparse.Namespace) -> int:
+    # the API is imported when the subcommand runs, so that ``mpc-gantry --help`` stays fast
+    from mpc_gantry.workflows.margin import load_uncertainty_file, robustness_margin
+
+    table = load_uncertainty_file(args.uncertainty) if args.uncertainty else None
+    prog = Progress(args.quiet)
+    res = robustness_margin(args.scenario, uncertainty=table, rel_tol=args.rel_tol,
+                            lambda_max=args.lambda_max, progress=prog)
+    prog.done()
+    print(json.dumps(res, indent=2))
+    return EXIT_OK
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add ``margin SCENARIO [--uncertainty FILE] [--rel-tol X] [--lambda-max X]``.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        What ``ArgumentParser.add_subparsers`` returned; the subcommand sets ``func``.
+    """
+    m = subparsers.add_parser(
+        "margin", help="robustness margin: the largest scale of the declared uncertainty "
+                       "that still certifies (bisection, verified answer)")
+    m.add_argument("scenario")
+    m.add_argument("--uncertainty", default=None,
+                   help="TOML file with an [uncertainty] table overriding the declared one")
+    m.add_argument("--rel-tol", type=float, default=0.05, help="relative bracket width")
+    m.add_argument("--lambda-max", type=float, default=64.0, help="largest scale tried")
+    m.set_defaults(func=_cmd_margin)

@@ -1,0 +1,178 @@
+"""The robustness margin: how much of the declared uncertainty the certificate can carry.
+
+``lambda*`` is the largest factor by which every declared range and bound can be multiplied
+(:meth:`mpc_gantry.machine.uncertainty.Uncertainty.scaled`) while a set pair still exists within
+the scenario's tolerances (docs/theory.md §10). It is the gantry's analogue of a gain margin:
+``lambda* >= 1`` means the declared machine is certifiable, ``lambda* < 1`` that it is not, and
+then the budget term that dominates says what to improve (identify it better, or buy margin).
+
+The search is a bisection on ``lambda`` with existence trials (no verification, nothing stored),
+and the answer is verified: the pair at the reported ``lambda*`` passed the independent
+verifier, like every pair the toolbox certifies with.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from mpc_gantry.errors import InputError, NotCertifiableError
+from mpc_gantry.machine.parameters import Machine
+from mpc_gantry.validation import check_number
+from mpc_gantry.workflows.runs import load_scenario_machine
+from mpc_gantry.workflows.scenario import Scenario, load_scenario
+
+__all__ = ["load_uncertainty_file", "robustness_margin"]
+
+#: Smallest scale the search goes down to before it reports lambda* = 0.
+LAMBDA_FLOOR = 1.0 / 64.0
+
+
+def load_uncertainty_file(path: str | Path) -> dict[str, Any]:
+    """Read a TOML file holding an ``[uncertainty]`` table (a declared box to evaluate).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+
+    Returns
+    -------
+    dict
+        The table (validated when it is applied to a machine).
+    """
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text("utf-8"))
+    except FileNotFoundError:
+        raise InputError("uncertainty file", str(p), "an existing TOML file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError("uncertainty file", str(p), f"valid TOML ({exc})") from None
+    table = data.get("uncertainty")
+    if not isinstance(table, dict) or set(data) - {"uncertainty", "description"}:
+        raise InputError("uncertainty file", str(p),
+                         "a TOML file with one [uncertainty] table (and optional description)")
+    return table
+
+
+def _scaled(machine: Machine, lam: float) -> Machine:
+    from dataclasses import replace
+
+    return replace(machine, uncertainty=machine.uncertainty.scaled(lam))
+
+
+def robustness_margin(
+    scenario: Scenario | str,
+    uncertainty: dict[str, Any] | None = None,
+    rel_tol: float = 0.05,
+    lambda_max: float = 64.0,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """The largest scale ``lambda*`` of the declared uncertainty with a verified pair.
+
+    Parameters
+    ----------
+    scenario : Scenario or str
+        The scenario (its machine's ``[uncertainty]`` with the scenario's overrides).
+    uncertainty : dict, optional
+        An ``[uncertainty]`` table whose entries override the declared ones (e.g. from
+        :func:`load_uncertainty_file`), to evaluate another box on the same scenario.
+    rel_tol : float
+        Relative width of the final bracket on ``lambda`` (dimensionless, in (0, 1)).
+    lambda_max : float
+        Largest scale tried; a margin at least this large is reported as ``>= lambda_max``.
+    progress : callable, optional
+        ``progress(message)`` before each trial.
+
+    Returns
+    -------
+    dict
+        ``lambda_star`` (verified), ``bracket``, ``capped`` (True when ``lambda_max`` was
+        reached), ``trials``, the certified bounds at ``lambda_star``, and the dominant budget
+        term of each channel at the declared box (``lambda = 1``).
+
+    Raises
+    ------
+    InputError
+        Nothing declared to scale, or a bad ``rel_tol``/``lambda_max``.
+    NotCertifiableError
+        A declared computation delay (not modelled by this version).
+    """
+    from mpc_gantry.sets import compute_pair
+    from mpc_gantry.sets.problems import scenario_budget, scenario_models
+
+    rel_tol = check_number("rel_tol", rel_tol, low=0.0, high=1.0, low_open=True, high_open=True)
+    lambda_max = check_number("lambda_max", lambda_max, low=1.0, high=1e6)
+    sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    machine = load_scenario_machine(sc).with_uncertainty_overrides(uncertainty)
+    unc = machine.uncertainty
+    if not (unc.parameters or unc.detents or unc.forces or unc.noise_bound_m > 0):
+        raise InputError("uncertainty", {}, "a declared uncertainty to scale (the machine "
+                         "declares none: its margin is unbounded)", sc.source_file or None)
+    if unc.delay.total > 0:
+        raise NotCertifiableError(
+            f"{sc.name}: the declared computation delay ({unc.delay.total:g} samples) is not "
+            "modelled by this version; no margin can be certified")
+    say = progress or (lambda msg: None)
+    n = 0
+
+    def ok(lam: float, verify: bool = False) -> Any:
+        nonlocal n
+        n += 1
+        say(f"trial lambda = {lam:.4g}")
+        try:
+            return compute_pair(sc, _scaled(machine, lam), verify_sets=verify)
+        except NotCertifiableError:
+            return None
+
+    lo, hi = 0.0, 1.0
+    if ok(1.0) is not None:
+        lo = 1.0
+        while lo < lambda_max:
+            hi = min(2.0 * lo, lambda_max)
+            if ok(hi) is None:
+                break
+            lo = hi
+    else:
+        hi = 1.0
+        while hi > LAMBDA_FLOOR:
+            cand = hi / 2.0
+            if ok(cand) is not None:
+                lo = cand
+                break
+            hi = cand
+    capped = lo >= lambda_max
+    while lo > 0 and not capped and (hi - lo) / hi > rel_tol:
+        mid = math.sqrt(lo * hi)
+        if ok(mid) is not None:
+            lo = mid
+        else:
+            hi = mid
+    pair = None
+    while lo > 0 and pair is None:  # the answer must pass the verifier
+        pair = ok(lo, verify=True)
+        if pair is None:
+            hi, lo = lo, lo * (1.0 - rel_tol)
+            lo = 0.0 if lo < LAMBDA_FLOOR else lo
+    sm = scenario_models(sc, machine)
+    declared = scenario_budget(sc, machine, sm)
+    dominant = {
+        axis: {"term": t.term, "value": t.value, "unit": t.unit, "source": t.source}
+        for axis, t in declared.dominant().items()
+    }
+    out: dict[str, Any] = {
+        "scenario": sc.name,
+        "lambda_star": lo,
+        "bracket": [lo, hi if not capped else None],
+        "capped": capped,
+        "trials": n,
+        "dominant_terms_at_declared_box": dominant,
+        "certified": None,
+    }
+    if pair is not None:
+        out["certified"] = {"euclidean_m": pair.bounds.euclidean, "ex_m": pair.bounds.ex,
+                            "ey_m": pair.bounds.ey}
+    return out

@@ -1,0 +1,110 @@
+"""Each term of the force budget against the plant: the effect alone, at its declared size, is a
+generalised force inside that term's share of the budget, and uses a fair part of it.
+
+The effect alone is isolated exactly: along states and inputs of a real closed-loop run, the
+high-fidelity plant with the effect and the nominal one are stepped from the same state with the
+same input. The difference of their accelerations (over the sample), times the plant's own mass
+matrix at that state, is the generalised force the effect adds; seen by the models it is, per
+channel: the head's ``Q_x / Me`` [m/s^2], the beam's ``(Q_y, Q_theta - d Q_x)`` [N, N m] (the
+head force enters the beam model as a known input, so its error is a torque through ``d``). Its
+share of the budget is what the declared effect adds to the budget of the exact machine.
+
+Why the force and not the one-step residual: a beam model is linearised at its segment's centre,
+the plant at the head's true position, so the residual of a pure torque also has a translation
+part ``Me (x_m - x_bar_m) theta_ddot``; the budget bounds that with its own segment-mismatch term,
+over the *total* angular acceleration (the contract), not inside each effect's share.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from mpc_gantry.machine.plant import GantryPlant, PlantOptions
+from mpc_gantry.machine.uncertainty import parse_uncertainty
+from mpc_gantry.models.force_budget import force_budget
+from mpc_gantry.sets import compute_pair
+from mpc_gantry.sets.problems import apriori_envelope, encoder_error, scenario_models
+from mpc_gantry.workflows.campaign_run import perturbed_machine
+from mpc_gantry.workflows.runs import build_plant, build_trajectory, make_controller
+from mpc_gantry.workflows.scenario import load_scenario
+from mpc_gantry.workflows.simulation import simulate
+
+#: (declared entry, native parameter factor of the plant that has the effect)
+EFFECTS = {
+    "force constant ky +5 %": ({"ky": {"rel": 0.05, "source": "t"}}, {"k_y": 1.05}),
+    "force constant kx +5 %": ({"kx": {"rel": 0.05, "source": "t"}}, {"k_x": 1.05}),
+    "joint stiffness kr +10 %": ({"kr": {"rel": 0.10, "source": "t"}}, {"k_r": 1.10}),
+    "viscous friction b_y +30 %": ({"by1": {"rel": 0.30, "source": "t"},
+                                    "by2": {"rel": 0.30, "source": "t"}}, {"b_y": 1.30}),
+    "viscous friction b_x +30 %": ({"bx": {"rel": 0.30, "source": "t"}}, {"b_x": 1.30}),
+}
+
+
+@pytest.fixture(scope="module")
+def visited(circle_7seg, laser):
+    """States and inputs of the nominal closed loop on the 7-segment circle (every 10th step
+    of the cut, after the lead-in has brought the beam to speed)."""
+    sc = load_scenario(circle_7seg)
+    pair = compute_pair(sc, laser)
+    res = simulate(build_plant(sc, laser), make_controller("mpc", sc, laser, pair),
+                   build_trajectory(sc), laser)
+    idx = np.arange(50, res.u_applied.shape[0], 10)
+    return sc, pair, res.q[idx], res.qd[idx], res.u_applied[idx]
+
+
+def _next(plant: GantryPlant, q, qd, u):
+    plant.reset(q, qd)
+    plant.step(u)
+    return plant.q.copy(), plant.qd.copy()
+
+
+#: Terms the circle uses too little of to call them fair (a finding, kept visible: the test fails
+#: the day the term is tightened, and then this entry must go).
+LOOSE = {
+    "joint stiffness kr +10 %": "the kr term is 2 dkr theta bounded over the angle of the sets' "
+    "constraints (50 urad) while the circle turns the beam by about 4 urad: 7.6 % used; bounding "
+    "it over the sets' own extents (the checked fixed point, not built yet) would give 14 %",
+}
+
+
+@pytest.mark.parametrize("effect", [
+    pytest.param(e, marks=pytest.mark.xfail(reason=LOOSE[e], strict=True)) if e in LOOSE else e
+    for e in sorted(EFFECTS)
+])
+def test_each_effect_alone_stays_inside_its_share_of_the_budget_and_uses_a_fair_part(
+        effect, visited, laser):
+    sc, _, Q, QD, U = visited
+    table, factors = EFFECTS[effect]
+    cp = laser.control_params()
+    sm = scenario_models(sc, laser)
+    env = apriori_envelope(sc, sm, encoder_error(laser))
+    nominal = dataclasses.asdict(cp)
+    with_effect = force_budget(cp, parse_uncertainty(table, nominal), env)
+    exact = force_budget(cp, parse_uncertainty(None, nominal), env)
+    share = np.array([with_effect.head_box - exact.head_box,
+                      *np.subtract(with_effect.beam_box, exact.beam_box)])
+    assert np.all(share >= 0) and np.any(share > 0)
+    opts = PlantOptions(saturate=False, quantise=False)
+    p_nom = GantryPlant(laser, sc.Ts, opts)
+    p_eff = GantryPlant(perturbed_machine(laser, factors), sc.Ts, opts)
+    worst = np.zeros(3)
+    for q, qd, u in zip(Q, QD, U, strict=True):
+        (_, qda), (_, qdb) = _next(p_nom, q, qd, u), _next(p_eff, q, qd, u)
+        dQ = p_nom.mass_matrix(q) @ ((qdb - qda) / sc.Ts)  # the effect's generalised force
+        seen = np.abs([dQ[0] / cp.Me, dQ[1], dQ[2] - cp.d * dQ[0]])
+        worst = np.maximum(worst, seen)
+    for ch, name in enumerate(("head [m/s^2]", "beam F_d1 [N]", "beam F_d2 [N m]")):
+        if share[ch] > 0:
+            assert worst[ch] <= share[ch], f"{effect}: {name} {worst[ch]:.4g} > {share[ch]:.4g}"
+        else:
+            # No share on this channel: the effect must not act on it beyond the second-order
+            # terms of the finite difference (the effect changes the velocities within the
+            # sample, so the Coriolis terms of the two plants differ slightly): at most 1e-3 of
+            # the effect's largest force (head channel compared as a force, Me * accel).
+            forces = worst * np.array([cp.Me, 1.0, 1.0])
+            assert forces[ch] <= 1e-3 * forces.max(), (effect, name, worst)
+    use = max(worst[ch] / share[ch] for ch in range(3) if share[ch] > 0)
+    assert use >= 0.2, f"{effect}: its share of the budget is vacuous (uses {use:.1%})"

@@ -1,0 +1,193 @@
+"""W derived from the declared uncertainty: no hand-set margin, measurement error propagated
+exactly, runs judged against the declared noise bound, the robustness margin lambda*."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mpc_gantry import cli
+from mpc_gantry.models.disturbance import measurement_extra
+from mpc_gantry.models.lti import UM, SegmentGrid, SwitchedBank
+from mpc_gantry.sets import compute_pair
+from mpc_gantry.workflows.certification import certify
+from mpc_gantry.workflows.margin import robustness_margin
+from mpc_gantry.workflows.runs import load_scenario_machine
+from mpc_gantry.workflows.scenario import load_scenario
+
+GOAL_BOX = """
+[uncertainty]
+Me = { rel = 0.05, source = "test: goal box" }
+Mt = { rel = 0.05, source = "test: goal box" }
+J0 = { rel = 0.05, source = "test: goal box" }
+kx = { rel = 0.05, source = "test: goal box" }
+ky = { rel = 0.05, source = "test: goal box" }
+kr = { rel = 0.10, source = "test: goal box" }
+"""
+
+
+def _variant(src: Path, tmp: Path, name: str, *, plant: dict | None = None,
+             extra: str = "", sets: dict | None = None) -> Path:
+    """A copy of a scenario file with other plant/sets values and extra tables."""
+    text = src.read_text()
+    text = re.sub(r'name = "[^"]+"', f'name = "{name}"', text, count=1)
+    for table, values in (("plant", plant or {}), ("sets", sets or {})):
+        for key, val in values.items():
+            pat = rf"(?m)^{key} = .*$"
+            line = f"{key} = {val}"
+            if re.search(pat, text):
+                text = re.sub(pat, line, text)
+            else:
+                text = text.replace(f"[{table}]\n", f"[{table}]\n{line}\n", 1)
+    out = tmp / f"{name}.toml"
+    out.write_text(text + extra)
+    return out
+
+
+@pytest.fixture(scope="module")
+def nominal_pair(circle_7seg):
+    sc = load_scenario(circle_7seg)
+    return sc, compute_pair(sc, load_scenario_machine(sc))
+
+
+def test_a_hand_set_margin_is_refused_with_one_line_naming_the_field(circle_7seg, tmp_path,
+                                                                      capsys):
+    bad = _variant(circle_7seg, tmp_path, "margins", sets={"head_margin": "0.3"})
+    assert cli.main(["--quiet", "certify", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "sets.head_margin" in err[0] and "force budget" in err[0]
+
+
+def test_w_is_the_force_budget_of_the_declared_machine_and_checks_its_own_fixed_point(
+        nominal_pair, laser):
+    sc, pair = nominal_pair
+    b = pair.budget
+    assert b is not None and b.safety_factor == 1.0
+    # the head set's W is the head channel's total, the beam's the beam channels' totals
+    assert pair.head.problem.info["w_head_m_s2"] == pytest.approx(b.head_box)
+    assert pair.beam.problem.info["w_box_N_Nm"] == pytest.approx(list(b.beam_box))
+    # the exact laser cutter: the contract and the nonlinear couplings, no uncertainty terms
+    assert b.head_box >= sc.sets.w_contract
+    assert all(t.value == 0.0 for t in b.terms if t.term.startswith("force constant"))
+    checks = pair.consistency.checks
+    assert len(checks) == 3 and all(c["ok"] and c["implied"] <= c["assumed"]
+                                    for c in checks.values())
+    # the sets' own extents imply less than the a-priori envelope the budget used
+    assert any(c["implied"] < c["assumed"] for c in checks.values())
+
+
+def test_a_declared_box_adds_its_terms_to_w(circle_7seg, tmp_path, nominal_pair):
+    _, nominal = nominal_pair
+    small = _variant(circle_7seg, tmp_path, "small_box",
+                     extra='\n[uncertainty]\nky = { rel = 0.01, source = "test" }\n')
+    sc = load_scenario(small)
+    pair = compute_pair(sc, load_scenario_machine(sc))
+    f1_added = pair.budget.beam_box[0] - nominal.budget.beam_box[0]
+    assert f1_added == pytest.approx(2 * 0.01 * 100.0 * 10.0)  # 1 % of 100 N/A at 10 A, 2 drives
+
+
+def test_measurement_error_reaches_the_angular_rate_through_the_stiffness(laser):
+    cp = laser.control_params()
+    bank = SwitchedBank.build(cp, 1e-3, SegmentGrid(-0.055, 0.055, 3))
+    e = 0.5 * cp.encoder_m
+    beam = bank.beams[1]
+    e_plant = np.array([e / UM, 0.0, e / cp.L / UM, 0.0])
+    extra = measurement_extra(beam, e_plant)
+    Ad = beam.Ad
+    # theta_dot row: no own error, but |Ad[3, 0]| e_y + |Ad[3, 2]| e_theta through the spring
+    assert extra[3] == pytest.approx(abs(Ad[3, 0]) * e_plant[0] + abs(Ad[3, 2]) * e_plant[2])
+    assert extra[3] > 0
+    # positions: own error at k+1 plus the propagated one (Ad[0, 0] = 1)
+    assert extra[0] >= 2 * e_plant[0]
+    head = bank.head
+    hx = measurement_extra(head, np.array([e / UM, 0.0]))
+    assert hx[1] == pytest.approx(abs(head.Ad[1, 0]) * e / UM)  # 0: no spring on the head
+
+
+@pytest.mark.slow
+def test_noise_beyond_the_declared_bound_fails_with_the_reason(circle_7seg, tmp_path):
+    noisy = _variant(circle_7seg, tmp_path, "noisy", plant={"noise_std_m": "1e-8", "seed": "3"})
+    cert = certify(str(noisy), cache_dir=tmp_path / "sets", compare=False)
+    assert cert.verdict == "FAIL"
+    assert any("outside the declared bound" in r for r in cert.reasons)
+
+
+@pytest.mark.slow
+def test_noise_inside_its_declared_bound_certifies_and_enters_the_budget(circle_7seg, tmp_path,
+                                                                          nominal_pair):
+    noisy = _variant(
+        circle_7seg, tmp_path, "noisy_declared", plant={"noise_std_m": "1e-8", "seed": "3"},
+        extra='\n[uncertainty]\nnoise_bound = { value = 1e-7, unit = "m", source = "test" }\n')
+    cert = certify(str(noisy), cache_dir=tmp_path / "sets", compare=False)
+    assert cert.verdict == "PASS", cert.reasons
+    assert any("within the declared bound" in r for r in cert.reasons)
+    s = cert.summary()
+    assert s["uncertainty"]["noise_bound_m"] == pytest.approx(1e-7)
+    # the declared bound enters the error budget (q/2 + n_bar per reading) and W's per-sample
+    # terms; the certified bound need not grow (a larger W can shrink an RPI set's extents)
+    nominal = nominal_pair[1]
+    q = 1e-7
+    assert cert.pair.allocation.terms["x"]["encoder x_m (q/2)"] == pytest.approx(q / 2 + 1e-7)
+    assert nominal.allocation.terms["x"]["encoder x_m (q/2)"] == pytest.approx(q / 2)
+    extra = cert.pair.head.problem.residuals[0].extra
+    extra0 = nominal.head.problem.residuals[0].extra
+    assert extra[0] == pytest.approx(extra0[0] * (q / 2 + 1e-7) / (q / 2))
+
+
+@pytest.mark.slow
+def test_a_declared_delay_fails_the_certificate_with_the_reason(circle_7seg, tmp_path):
+    delayed = _variant(circle_7seg, tmp_path, "delayed",
+                       extra='\n[uncertainty]\ndelay = { samples = 1, source = "test" }\n')
+    cert = certify(str(delayed), cache_dir=tmp_path / "sets", compare=False)
+    assert cert.verdict == "FAIL"
+    assert any("computation delay" in r for r in cert.reasons)
+    assert "computation delay" in cert.summary()["assumptions"]["does_not_cover"][0]
+
+
+@pytest.mark.parametrize(
+    ("table", "field"),
+    [
+        ('Me = { rel = -0.05, source = "t" }', "uncertainty.Me.rel"),
+        ('kr = { rel = [0.1, -0.1], source = "t" }', "uncertainty.kr.rel[0]"),
+        ('Mt = { abs = 500.0, source = "t" }', "uncertainty.Mt"),
+        ('delay = { samples = -1, source = "t" }', "uncertainty.delay.samples"),
+        ('delay = { samples = 0, fraction = nan, source = "t" }', "uncertainty.delay.fraction"),
+    ],
+)
+def test_bad_declared_uncertainty_is_exit_2_with_one_line_naming_the_field(
+        circle_7seg, tmp_path, capsys, table, field):
+    bad = _variant(circle_7seg, tmp_path, "bad_unc", extra=f"\n[uncertainty]\n{table}\n")
+    assert cli.main(["--quiet", "certify", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and field in err[0], err
+
+
+@pytest.mark.slow
+def test_the_margin_search_returns_a_verified_scale_and_what_dominates(circle_7seg, tmp_path):
+    boxed = _variant(circle_7seg, tmp_path, "goal_box", extra=GOAL_BOX)
+    res = robustness_margin(str(boxed), rel_tol=0.3, lambda_max=4.0)
+    lam = res["lambda_star"]
+    assert 0.0 < lam < 1.0  # the goal box is not certifiable with this set machinery (docs)
+    assert res["certified"] is not None and res["certified"]["euclidean_m"] <= 1.5e-3
+    lo, hi = res["bracket"]
+    assert lo == lam and hi > lam and (hi - lam) / hi <= 0.3 + 1e-9
+    # the bracket is honest: the scaled box at hi has no pair, at lam it has a verified one
+    sc = load_scenario(boxed)
+    m = load_scenario_machine(sc)
+    from dataclasses import replace
+
+    from mpc_gantry.errors import NotCertifiableError
+
+    with pytest.raises(NotCertifiableError):
+        compute_pair(sc, replace(m, uncertainty=m.uncertainty.scaled(hi)), verify_sets=False)
+    dom = res["dominant_terms_at_declared_box"]
+    assert set(dom) == {"x", "y.F_d1", "y.F_d2"}
+    assert all(d["value"] > 0 for d in dom.values())
+
+
+def test_the_margin_of_an_exact_machine_is_refused_as_unbounded(circle_7seg, capsys):
+    assert cli.main(["--quiet", "margin", str(circle_7seg)]) == 2
+    assert "declares none" in capsys.readouterr().err
