@@ -22,7 +22,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from mpc_gantry.machine.plant import GantryPlant, PlantOptions
+from mpc_gantry.machine.plant import DriveForce, GantryPlant, PlantOptions
 from mpc_gantry.machine.uncertainty import parse_uncertainty
 from mpc_gantry.models.force_budget import force_budget
 from mpc_gantry.sets import compute_pair
@@ -32,14 +32,23 @@ from mpc_gantry.workflows.runs import build_plant, build_trajectory, make_contro
 from mpc_gantry.workflows.scenario import load_scenario
 from mpc_gantry.workflows.simulation import simulate
 
-#: (declared entry, native parameter factor of the plant that has the effect)
-EFFECTS = {
-    "force constant ky +5 %": ({"ky": {"rel": 0.05, "source": "t"}}, {"k_y": 1.05}),
-    "force constant kx +5 %": ({"kx": {"rel": 0.05, "source": "t"}}, {"k_x": 1.05}),
-    "joint stiffness kr +10 %": ({"kr": {"rel": 0.10, "source": "t"}}, {"k_r": 1.10}),
+_DETENT = {"amplitude": 10.0, "pitch": 0.024, "source": "t"}
+#: (declared entry, native parameter factors of the plant that has the effect, its drive forces)
+EFFECTS: dict[str, tuple[dict, dict, tuple[DriveForce, ...]]] = {
+    "force constant ky +5 %": ({"ky": {"rel": 0.05, "source": "t"}}, {"k_y": 1.05}, ()),
+    "force constant kx +5 %": ({"kx": {"rel": 0.05, "source": "t"}}, {"k_x": 1.05}, ()),
+    "joint stiffness kr +10 %": ({"kr": {"rel": 0.10, "source": "t"}}, {"k_r": 1.10}, ()),
     "viscous friction b_y +30 %": ({"by1": {"rel": 0.30, "source": "t"},
-                                    "by2": {"rel": 0.30, "source": "t"}}, {"b_y": 1.30}),
-    "viscous friction b_x +30 %": ({"bx": {"rel": 0.30, "source": "t"}}, {"b_x": 1.30}),
+                                    "by2": {"rel": 0.30, "source": "t"}}, {"b_y": 1.30}, ()),
+    "viscous friction b_x +30 %": ({"bx": {"rel": 0.30, "source": "t"}}, {"b_x": 1.30}, ()),
+    # 1 % of the drives' peak forces at a 24 mm pitch (the issue's detent)
+    "detents on the beam drives": ({"detent_y1": _DETENT, "detent_y2": _DETENT}, {},
+                                   (DriveForce("y1", 10.0, 0.024), DriveForce("y2", 10.0, 0.024))),
+    "detent on the head drive": ({"detent_x": {**_DETENT, "amplitude": 6.0}}, {},
+                                 (DriveForce("x", 6.0, 0.024, phase=1.0),)),
+    "a constant cable-chain force on drive 2": (
+        {"forces": {"chain": {"drive": "y2", "amplitude": 5.0, "source": "t"}}}, {},
+        (DriveForce("y2", -5.0),)),
 }
 
 
@@ -77,7 +86,7 @@ LOOSE = {
 def test_each_effect_alone_stays_inside_its_share_of_the_budget_and_uses_a_fair_part(
         effect, visited, laser):
     sc, _, Q, QD, U = visited
-    table, factors = EFFECTS[effect]
+    table, factors, drive_forces = EFFECTS[effect]
     cp = laser.control_params()
     sm = scenario_models(sc, laser)
     env = apriori_envelope(sc, sm, encoder_error(laser))
@@ -89,22 +98,26 @@ def test_each_effect_alone_stays_inside_its_share_of_the_budget_and_uses_a_fair_
     assert np.all(share >= 0) and np.any(share > 0)
     opts = PlantOptions(saturate=False, quantise=False)
     p_nom = GantryPlant(laser, sc.Ts, opts)
-    p_eff = GantryPlant(perturbed_machine(laser, factors), sc.Ts, opts)
+    p_eff = GantryPlant(perturbed_machine(laser, factors), sc.Ts,
+                        dataclasses.replace(opts, drive_forces=drive_forces))
     worst = np.zeros(3)
     for q, qd, u in zip(Q, QD, U, strict=True):
         (_, qda), (_, qdb) = _next(p_nom, q, qd, u), _next(p_eff, q, qd, u)
         dQ = p_nom.mass_matrix(q) @ ((qdb - qda) / sc.Ts)  # the effect's generalised force
         seen = np.abs([dQ[0] / cp.Me, dQ[1], dQ[2] - cp.d * dQ[0]])
         worst = np.maximum(worst, seen)
+    # Channels compared as forces (the head channel as Me * accel). A channel whose share is
+    # below 1e-3 of the effect's largest share carries only second-order terms (the effect
+    # changes the velocities within the sample, so the two plants' Coriolis terms differ
+    # slightly, and the budget's coupling terms grow a little): there the effect may reach
+    # 1e-3 of its largest force on top of that share.
+    to_force = np.array([cp.Me, 1.0, 1.0])
+    share_f, worst_f = share * to_force, worst * to_force
+    carrying = share_f >= 1e-3 * share_f.max()
     for ch, name in enumerate(("head [m/s^2]", "beam F_d1 [N]", "beam F_d2 [N m]")):
-        if share[ch] > 0:
+        if carrying[ch]:
             assert worst[ch] <= share[ch], f"{effect}: {name} {worst[ch]:.4g} > {share[ch]:.4g}"
         else:
-            # No share on this channel: the effect must not act on it beyond the second-order
-            # terms of the finite difference (the effect changes the velocities within the
-            # sample, so the Coriolis terms of the two plants differ slightly): at most 1e-3 of
-            # the effect's largest force (head channel compared as a force, Me * accel).
-            forces = worst * np.array([cp.Me, 1.0, 1.0])
-            assert forces[ch] <= 1e-3 * forces.max(), (effect, name, worst)
-    use = max(worst[ch] / share[ch] for ch in range(3) if share[ch] > 0)
+            assert worst_f[ch] <= share_f[ch] + 1e-3 * worst_f.max(), (effect, name, worst)
+    use = max(worst[ch] / share[ch] for ch in range(3) if carrying[ch])
     assert use >= 0.2, f"{effect}: its share of the budget is vacuous (uses {use:.1%})"

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, overload
 
@@ -41,6 +41,7 @@ from mpc_gantry.validation import check_int, check_number
 __all__ = [
     "RK4_STABILITY_LIMIT",
     "AUTO_SUBSTEP_RATE",
+    "DriveForce",
     "PlantOptions",
     "Measurement",
     "FrequencyResponse",
@@ -60,6 +61,52 @@ RK4_STABILITY_LIMIT = 2.5
 #: step for the laser cutter and below 1 um for the ETEL gantry (whose error comes from the
 #: Coulomb reversals), at about 30 us per 1 ms sample.
 AUTO_SUBSTEP_RATE = 0.15
+
+
+@dataclass(frozen=True)
+class DriveForce:
+    """A force on one drive that the models leave out: a detent/cogging force
+    ``amplitude sin(2 pi s / pitch + phase)`` of the drive's position ``s``, or, with
+    ``pitch = 0``, a constant force ``amplitude`` (a cable chain pulling one way).
+
+    It acts where the drive's own force acts (it is added to the drive's force after the input
+    saturation), so a detent declared in ``[uncertainty]`` can be simulated at its declared size.
+
+    Attributes
+    ----------
+    drive : str
+        ``"x"`` (head), ``"y1"`` or ``"y2"`` (beam drives at ``y_N -/+ L sin(theta)``).
+    amplitude : float
+        Peak force [N] (signed for a constant force).
+    pitch : float
+        Spatial period [m]; 0 for a constant force.
+    phase : float
+        Phase at position 0 [rad].
+    """
+
+    drive: str
+    amplitude: float
+    pitch: float = 0.0
+    phase: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.drive not in ("x", "y1", "y2"):
+            raise InputError("options.drive_forces.drive", self.drive, "one of x, y1, y2")
+        check_number("options.drive_forces.amplitude", self.amplitude, unit="N")
+        check_number("options.drive_forces.pitch", self.pitch, unit="m", low=0.0)
+        check_number("options.drive_forces.phase", self.phase, unit="rad")
+
+    def force(self, s: float) -> float:
+        """The force at drive position ``s`` [m], in [N].
+
+        Parameters
+        ----------
+        s : float
+            Position of the drive [m].
+        """
+        if self.pitch == 0.0:
+            return self.amplitude
+        return self.amplitude * math.sin(2.0 * math.pi * s / self.pitch + self.phase)
 
 
 @dataclass(frozen=True)
@@ -91,6 +138,8 @@ class PlantOptions:
         Velocity scale v_s of the ``tanh(v / v_s)`` regularisation of sign(v) [m/s]. The
         default 3 mm/s gives 96 % of the Coulomb force at 6 mm/s (far below the 0.5-2 m/s
         feeds of the shipped scenarios); a smaller v_s is sharper but stiffer (more substeps).
+    drive_forces : tuple of DriveForce
+        Detents and other forces on the drives (none by default).
     """
 
     substeps: int | None = None
@@ -101,6 +150,7 @@ class PlantOptions:
     seed: int | None = None
     coulomb: bool = True
     coulomb_v_scale_mps: float = 3e-3
+    drive_forces: tuple[DriveForce, ...] = ()
 
     def __post_init__(self) -> None:
         # Counts are stored as int (an integral float such as 4.0 from a file is one).
@@ -117,6 +167,10 @@ class PlantOptions:
             object.__setattr__(self, "seed", check_int("options.seed", self.seed, low=0))
         check_number("options.coulomb_v_scale_mps", self.coulomb_v_scale_mps, unit="m/s",
                      low=0.0, high=1.0, low_open=True)
+        forces = tuple(self.drive_forces)
+        if not all(isinstance(f, DriveForce) for f in forces):
+            raise InputError("options.drive_forces", self.drive_forces, "a tuple of DriveForce")
+        object.__setattr__(self, "drive_forces", forces)
 
 
 @dataclass(frozen=True)
@@ -426,8 +480,33 @@ class GantryPlant:
         self._t = self._k * self.Ts
         return self.measure()
 
+    def _with_drive_forces(self) -> Callable[..., tuple[float, float, float]]:
+        """The accelerations with the drive forces added as input-equivalent forces (each drive
+        force enters exactly like the drive's own force, ``k i``)."""
+        acc = self._acc
+        forces = self.options.drive_forces
+        L = self._L
+        kx, ky = self.cp.kx, self.cp.ky
+
+        def f(x: float, y: float, th: float, xd: float, yd: float, thd: float,
+              ux: float, u1: float, u2: float) -> tuple[float, float, float]:
+            s = L * math.sin(th)
+            pos = {"x": x, "y1": y - s, "y2": y + s}
+            fx = f1 = f2 = 0.0
+            for df in forces:
+                v = df.force(pos[df.drive])
+                if df.drive == "x":
+                    fx += v
+                elif df.drive == "y1":
+                    f1 += v
+                else:
+                    f2 += v
+            return acc(x, y, th, xd, yd, thd, ux + fx / kx, u1 + f1 / ky, u2 + f2 / ky)
+
+        return f
+
     def _integrate(self, ux: float, u1: float, u2: float, n: int) -> None:
-        f = self._acc
+        f = self._acc if not self.options.drive_forces else self._with_drive_forces()
         h = self._h
         h2 = 0.5 * h
         h6 = h / 6.0
