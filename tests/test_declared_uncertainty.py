@@ -191,3 +191,49 @@ def test_the_margin_search_returns_a_verified_scale_and_what_dominates(circle_7s
 def test_the_margin_of_an_exact_machine_is_refused_as_unbounded(circle_7seg, capsys):
     assert cli.main(["--quiet", "margin", str(circle_7seg)]) == 2
     assert "declares none" in capsys.readouterr().err
+
+
+def _rehash(bank: Path, fname: str, edit) -> None:
+    """Edit one certificate's arrays and re-hash it in the file and in the manifest: what a
+    careless (or dishonest) edit looks like to every hash check."""
+    import hashlib
+    import json
+
+    from invariant_sets.certificate import arrays_hash
+
+    path = bank / fname
+    with np.load(path) as z:
+        contents = {k: z[k] for k in z.files}
+    meta = json.loads(str(contents.pop("metadata")))
+    edit(contents)
+    meta["arrays_sha256"] = arrays_hash({k: v for k, v in contents.items()})
+    contents["metadata"] = np.array(json.dumps(meta, sort_keys=True))
+    with open(path, "wb") as fh:
+        np.savez(fh, **contents)
+    manifest = json.loads((bank / "manifest.json").read_text())
+    for s in manifest["sets"]:
+        if s["file"] == fname:
+            s["sha256"] = hashlib.sha256(path.read_bytes()).hexdigest()
+            s["arrays_sha256"] = meta["arrays_sha256"]
+    (bank / "manifest.json").write_text(json.dumps(manifest))
+
+
+def test_a_re_hashed_bank_with_edited_facets_is_refused_on_load(circle_7seg, tmp_path):
+    from mpc_gantry.errors import CacheError
+    from mpc_gantry.sets import load_pair, save_pair
+
+    sc = load_scenario(circle_7seg)
+    m = load_scenario_machine(sc)
+    pair = compute_pair(sc, m)
+    bank = tmp_path / "bank"
+    save_pair(pair, bank, sc, m)
+    assert load_pair(bank, sc, m).head.verification["recomputed_on_load"] is True
+    head_file = "head.npz"
+    assert (bank / head_file).is_file()
+
+    def widen(arrays):  # a set three times as large: no input keeps it invariant
+        arrays["b"] = arrays["b"] * 3.0
+
+    _rehash(bank, head_file, widen)
+    with pytest.raises(CacheError, match="re-checked from its arrays"):
+        load_pair(bank, sc, m)

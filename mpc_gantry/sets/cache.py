@@ -22,9 +22,10 @@ from invariant_sets import Certificate, CertificateError, Polytope, read_bank, w
 from mpc_gantry import __version__
 from mpc_gantry.errors import CacheError
 from mpc_gantry.machine.parameters import Machine
-from mpc_gantry.models.budget import Allocation, CertifiedBounds
+from mpc_gantry.models.budget import Allocation
+from mpc_gantry.models.lti import MM_S
 
-from .compute import AxisSet, Consistency, SetPair, compute_pair
+from .compute import AxisSet, SetPair, axis_extents, compute_pair, pair_evidence, verify_axis
 from .problems import (
     AxisProblem,
     SetScenario,
@@ -32,6 +33,7 @@ from .problems import (
     design_inputs,
     design_key,
     encoder_error,
+    head_force_bound,
     head_problem_for,
     scenario_budget,
     scenario_models,
@@ -192,17 +194,25 @@ def _stored_axis(
                   and np.array_equal(c.arrays["b"], first.arrays["b"])):
             raise CacheError(f"{c.path}: the shared beam set differs between segments")
     assert first is not None  # every axis has at least one model
+    A, b = first.arrays["A"], first.arrays["b"]
+    # The evidence is recomputed from the arrays, never read from the stored metadata: a hash
+    # catches accidents, not a bank whose facets were edited and re-hashed.
+    ver = verify_axis(pb, A, b) | {"recomputed_on_load": True}
+    if not ver["passed"]:
+        raise CacheError(f"{directory}: the stored {pb.axis}-axis set fails the independent "
+                         f"verifier when re-checked from its arrays (worst margin "
+                         f"{ver['worst_margin']:.3g}); rebuild it ({REBUILD_COMMAND})")
     return AxisSet(
         problem=pb,
-        A=first.arrays["A"],
-        b=first.arrays["b"],
+        A=A,
+        b=b,
         algorithm=meta["algorithm"],
         status=meta["status"],
         iterations=meta["iterations"],
         facets=tuple(meta["facets_per_iteration"]),
         wall_time_s=meta["wall_time_s"],
-        verification=meta["verification"],
-        extents=meta["extents"],
+        verification=ver,
+        extents=axis_extents(pb, A, b),
     )
 
 
@@ -245,12 +255,23 @@ def load_pair(directory: str | Path, scenario: SetScenario, machine: Machine) ->
     bp = beam_problem_for(scenario, sm, alloc, meta["beam"]["info"]["f_bar_N"], budget, e_meas)
     certs = {c.metadata["caller"]["axis"] + str(c.metadata["caller"]["segment"]): c
              for c in bank.certificates}
+    head = _stored_axis(directory, hp, meta["head"], certs)
+    beam = _stored_axis(directory, bp, meta["beam"], certs)
+    f_bar = head_force_bound(sm.cp, head.extents["x_dot_m"] * MM_S)
+    if not np.isclose(f_bar, meta["beam"]["info"]["f_bar_N"], rtol=1e-9, atol=0.0):
+        raise CacheError(f"{directory}: the beam set was computed for a head force bound "
+                         f"{meta['beam']['info']['f_bar_N']:.6g} N, the stored head set implies "
+                         f"{f_bar:.6g} N (inconsistent bank); rebuild it ({REBUILD_COMMAND})")
+    consistency, bounds = pair_evidence(machine, sm, budget, head, beam)
+    if not consistency.ok:
+        raise CacheError(f"{directory}: the stored sets fail the consistency check when "
+                         f"re-checked; rebuild them ({REBUILD_COMMAND})")
     return SetPair(
-        head=_stored_axis(directory, hp, meta["head"], certs),
-        beam=_stored_axis(directory, bp, meta["beam"], certs),
+        head=head,
+        beam=beam,
         allocation=alloc,
-        bounds=CertifiedBounds(**meta["bounds"]),
-        consistency=Consistency(checks=meta["consistency"]),
+        bounds=bounds,
+        consistency=consistency,
         key=key,
         grid=sm.grid,
         budget=budget,

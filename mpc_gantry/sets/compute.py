@@ -37,6 +37,7 @@ from mpc_gantry.models.lti import MM_S, UM, SegmentGrid
 from .problems import (
     THETA_DOT_CAP,
     AxisProblem,
+    ScenarioModels,
     SetScenario,
     beam_problem_for,
     design_key,
@@ -52,7 +53,9 @@ __all__ = [
     "AxisSet",
     "Consistency",
     "SetPair",
+    "axis_extents",
     "check_consistency",
+    "pair_evidence",
     "set_envelope",
     "compute_axis",
     "compute_pair",
@@ -262,11 +265,7 @@ def compute_axis(
             f"(worst margin {ver['worst_margin']})"
         )
     ver = ver | {"models_in_computation": active, "computation_rounds": rounds}
-    names = problem.models[0].state_names
-    extents = {
-        nm: set_extent(A, b, problem.C_A, problem.C_b, np.eye(len(names))[i])
-        for i, nm in enumerate(names)
-    }
+    extents = axis_extents(problem, A, b)
     return AxisSet(
         problem=problem,
         A=A,
@@ -383,21 +382,12 @@ def compute_pair(
     say(f"beam-axes set ({grid.count} segment models)")
     beam = compute_axis(beam_problem_for(scenario, sm, alloc, f_bar, budget, e_meas),
                         st.algorithm, st.grow_iterations, verify_sets)
-    consistency = check_consistency(machine, budget, head, beam)
+    consistency, bounds = pair_evidence(machine, sm, budget, head, beam)
     if not consistency.ok:
         bad = [k for k, c in consistency.checks.items() if not c["ok"]]
         raise NotCertifiableError(
             "the axes' sets make assumptions about each other that do not hold: " + ", ".join(bad)
         )
-    bounds = certified_bounds(
-        e_head_max=head.extents["e_x"] * UM,
-        theta_set_max=beam.extents["theta"] * UM,
-        ey_set_max=_ey_extent(beam, grid) * UM,
-        d=cp.d,
-        L=cp.L,
-        q=q_eff,
-        x_abs_max=sm.x_abs,
-    )
     return SetPair(
         head=head,
         beam=beam,
@@ -408,6 +398,53 @@ def compute_pair(
         grid=grid,
         budget=budget,
     )
+
+
+def pair_evidence(machine: Machine, sm: ScenarioModels, budget: ForceBudget, head: AxisSet,
+                  beam: AxisSet) -> tuple[Consistency, CertifiedBounds]:
+    """The consistency check and the certified bounds of a pair, from the sets' arrays.
+
+    Used when a pair is computed and again when a stored one is loaded, so that a cached bank's
+    evidence is recomputed from its arrays, never read from a stored boolean.
+
+    Parameters
+    ----------
+    machine : Machine
+        The machine with its declared uncertainty.
+    sm : ScenarioModels
+        Models and segment grid.
+    budget : ForceBudget
+        The budget the sets' W was computed from.
+    head, beam : AxisSet
+        The sets (their extents computed from their arrays).
+    """
+    cp = sm.cp
+    consistency = check_consistency(machine, budget, head, beam)
+    bounds = certified_bounds(
+        e_head_max=head.extents["e_x"] * UM,
+        theta_set_max=beam.extents["theta"] * UM,
+        ey_set_max=_ey_extent(beam, sm.grid) * UM,
+        d=cp.d,
+        L=cp.L,
+        q=2.0 * encoder_error(machine),
+        x_abs_max=sm.x_abs,
+    )
+    return consistency, bounds
+
+
+def axis_extents(problem: AxisProblem, A: np.ndarray, b: np.ndarray) -> dict[str, float]:
+    """``max |z_i|`` over ``C ∩ P`` for every reduced coordinate (scaled units).
+
+    Parameters
+    ----------
+    problem : AxisProblem
+        The axis problem (its reference domain and state names).
+    A, b : ndarray
+        The facets of ``P``.
+    """
+    names = problem.models[0].state_names
+    return {nm: set_extent(A, b, problem.C_A, problem.C_b, np.eye(len(names))[i])
+            for i, nm in enumerate(names)}
 
 
 def _ey_extent(beam: AxisSet, grid: SegmentGrid) -> float:
