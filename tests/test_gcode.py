@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -324,18 +323,16 @@ def test_a_missing_file_and_an_empty_program_are_refused(tmp_path):
         read_gcode("G21\nG0 X0 Y0\n")
 
 
-# ----------------------------------------------------------------------------- speed
+# ----------------------------------------------------------------------------- size
 
 
-def test_a_5000_segment_program_parses_in_well_under_a_second():
+def test_a_5000_segment_program_gives_5000_segments():
+    # (its parsing time is measured in benchmarks/bench_parts.py, not asserted here)
     body = []
     for k in range(1250):
         x = 10.0 * k
         body += [f"G1 X{x + 5:.4f} Y0", f"G2 X{x + 10:.4f} Y0 I2.5 J0", f"G3 X{x + 5:.4f} Y0 R2.5",
                  f"G1 X{x + 10:.4f}"]
     text = "\n".join([*HEAD, *body]) + "\n"
-    t0 = time.perf_counter()
     p = read_gcode(text)
-    elapsed = time.perf_counter() - t0
     assert len(segments(p)) == 5000
-    assert elapsed < 1.0
