@@ -69,6 +69,7 @@ from mpc_gantry.commissioning.regressions import (
 from mpc_gantry.errors import InputError
 from mpc_gantry.fileio import write_atomic
 from mpc_gantry.machine.parameters import ControlParams, Machine, machine_from_dict
+from mpc_gantry.machine.uncertainty import FRICTION_PARAMETERS
 
 __all__ = ["IdentificationResult", "identify", "uncertainty_table", "write_machine_toml"]
 
@@ -316,7 +317,7 @@ def _validate(lg: MeasuredLog, cp: ControlParams, lumped: dict[str, float],
 
 #: Lumped parameters whose identified range is declared, and which floor applies to each.
 _RIGID = ("Me", "Mt", "J0", "kr")
-_FRICTION = ("bx", "by1", "by2", "c_theta", "coulomb_x", "coulomb_y1", "coulomb_y2")
+_FRICTION = FRICTION_PARAMETERS
 
 
 def uncertainty_table(est: dict[str, Estimate], s: IdentifySettings,

@@ -24,7 +24,7 @@ reverses the orientation, hence ``theta = -Theta`` and ``y_N = X``.
 from __future__ import annotations
 
 import tomllib
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -331,8 +331,6 @@ class Machine:
         table : dict
             The table it was parsed from.
         """
-        from dataclasses import replace
-
         return replace(self, uncertainty=unc, uncertainty_table=dict(table))
 
     def with_uncertainty_overrides(self, overrides: dict[str, Any] | None,

@@ -375,9 +375,11 @@ class GantryPlant:
         self._fns = getattr(_gen, f"make_{drives}")(
             *(self.params[n] for n in _gen.PARAM_NAMES), options.coulomb_v_scale_mps
         )
-        self._acc = self._fns["accelerations"]
+        self._acc_free = self._fns["accelerations"]
         self._L = self.params["L"]
         self._d = self.params["d"]
+        # with drive forces the accelerations carry them (built once, not on every step)
+        self._acc = self._acc_free if not options.drive_forces else self._with_drive_forces()
         self._umax = (self.cp.ix_max, self.cp.iy_max, self.cp.iy_max)
         self._rng = np.random.default_rng(options.seed)
         #: largest |eigenvalue| of the linearised dynamics over the travel [1/s]
@@ -483,7 +485,7 @@ class GantryPlant:
     def _with_drive_forces(self) -> Callable[..., tuple[float, float, float]]:
         """The accelerations with the drive forces added as input-equivalent forces (each drive
         force enters exactly like the drive's own force, ``k i``)."""
-        acc = self._acc
+        acc = self._acc_free
         forces = self.options.drive_forces
         L = self._L
         kx, ky = self.cp.kx, self.cp.ky
@@ -506,7 +508,7 @@ class GantryPlant:
         return f
 
     def _integrate(self, ux: float, u1: float, u2: float, n: int) -> None:
-        f = self._acc if not self.options.drive_forces else self._with_drive_forces()
+        f = self._acc
         h = self._h
         h2 = 0.5 * h
         h6 = h / 6.0
@@ -597,6 +599,9 @@ class GantryPlant:
     def generalised_forces(self, q: Sequence[float], qd: Sequence[float],
                            u: Sequence[float]) -> np.ndarray:
         """Non-conservative generalised forces Q (inputs and friction) [N, N, N m].
+
+        The drive forces of ``options.drive_forces`` are not included (they enter the
+        accelerations as input-equivalent forces).
 
         Parameters
         ----------

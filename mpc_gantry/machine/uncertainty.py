@@ -36,6 +36,7 @@ from mpc_gantry.validation import check_int, check_number, is_number
 
 __all__ = [
     "DRIVES",
+    "FRICTION_PARAMETERS",
     "UNCERTAIN_PARAMETERS",
     "Delay",
     "Detent",
@@ -61,9 +62,9 @@ UNCERTAIN_PARAMETERS: dict[str, str] = {
     "coulomb_y1": "N",
     "coulomb_y2": "N",
 }
-#: Parameters that may be zero nominally and whose range is then absolute (a friction or damping
-#: the nominal model leaves out may still be present on the machine).
-_MAY_BE_ZERO = {"c_theta", "coulomb_x", "coulomb_y1", "coulomb_y2", "bx", "by1", "by2"}
+#: Friction and damping: they may reach zero (a friction the nominal model leaves out may still
+#: be present on the machine), the other parameters must stay positive over the whole box.
+FRICTION_PARAMETERS = ("bx", "by1", "by2", "c_theta", "coulomb_x", "coulomb_y1", "coulomb_y2")
 #: The drives, in Yuan's input order: the head drive and the two beam drives.
 DRIVES = ("x", "y1", "y2")
 
@@ -254,7 +255,7 @@ class Uncertainty:
         """
         for k, r in self.parameters.items():
             lo, _ = r.bounds(float(nominal[k]))
-            may_be_zero = k in _MAY_BE_ZERO
+            may_be_zero = k in FRICTION_PARAMETERS
             if lo < 0 or (lo == 0 and not may_be_zero):
                 allowed = ("a range that keeps the parameter >= 0" if may_be_zero
                            else "a range that keeps the parameter > 0")

@@ -229,9 +229,7 @@ class Certification:
 
     def uncertainty_summary(self) -> dict[str, Any]:
         """The declared uncertainty as used (``summary.json``'s ``uncertainty``)."""
-        from dataclasses import asdict
-
-        return self.machine.uncertainty.to_dict(asdict(self.machine.control_params()))
+        return self.machine.uncertainty.to_dict(dataclasses.asdict(self.machine.control_params()))
 
     def assumptions(self) -> dict[str, list[str]]:
         """What the certificate assumes, and what it does not cover (the report's first box)."""

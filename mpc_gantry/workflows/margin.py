@@ -59,9 +59,7 @@ def load_uncertainty_file(path: str | Path) -> dict[str, Any]:
 
 
 def _scaled(machine: Machine, lam: float) -> Machine:
-    from dataclasses import replace
-
-    return replace(machine, uncertainty=machine.uncertainty.scaled(lam))
+    return machine.with_uncertainty(machine.uncertainty.scaled(lam), machine.uncertainty_table)
 
 
 def robustness_margin(
