@@ -35,7 +35,6 @@ from mpc_gantry.models.force_budget import CHANNELS, Envelope, ForceBudget, forc
 from mpc_gantry.models.lti import MM_S, UM, SegmentGrid
 
 from .problems import (
-    THETA_DOT_CAP,
     AxisProblem,
     ScenarioModels,
     SetScenario,
@@ -476,7 +475,7 @@ def set_envelope(used: Envelope, head: AxisSet, beam: AxisSet, e_theta: float) -
         x_dot=head.extents["x_dot_m"] * MM_S,
         y_dot=beam.extents["y_dot_N"] * MM_S,
         theta=beam.extents["theta"] * UM + e_theta,
-        theta_dot=min(beam.extents["theta_dot"], THETA_DOT_CAP) * MM_S,
+        theta_dot=beam.extents["theta_dot"] * MM_S,
         d_theta_ddot=used.d_theta_ddot,
         Ts=used.Ts,
         source="the computed sets' extents",
