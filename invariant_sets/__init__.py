@@ -17,7 +17,8 @@ predecessor operator), :mod:`~invariant_sets.rci` (the three algorithms),
 :mod:`~invariant_sets.gains` (LQR and feedforward gains for the inner set),
 :mod:`~invariant_sets.mrpi` (outer approximation of the minimal RPI set),
 :mod:`~invariant_sets.verify` (the independent verifier, which shares no code with the
-algorithms), :mod:`~invariant_sets.certificate` (files and banks).
+algorithms), :mod:`~invariant_sets.verify_witness` (the facet-by-facet check of a set that comes
+with its linear feedback), :mod:`~invariant_sets.certificate` (files and banks).
 """
 
 from ._version import __version__
@@ -38,6 +39,7 @@ from .pre import pre_box
 from .rci import RCIResult, grow_rci, max_rci, rpi_inner
 from .system import LinearSystem
 from .verify import VerificationResult, verify_rci
+from .verify_witness import verify_rci_witness
 
 __all__ = [
     "__version__",
@@ -62,5 +64,6 @@ __all__ = [
     "rpi_inner",
     "save_certificate",
     "verify_rci",
+    "verify_rci_witness",
     "write_bank",
 ]

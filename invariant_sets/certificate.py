@@ -34,6 +34,7 @@ from ._version import __version__
 from .polytope import Polytope
 from .system import LinearSystem
 from .verify import VerificationResult, verify_rci
+from .verify_witness import verify_rci_witness
 
 __all__ = [
     "ARRAY_NAMES",
@@ -68,6 +69,9 @@ ARRAY_NAMES = (
     "A", "b", "C_A", "C_b", "F", "G", "E_w", "W_A", "W_b", "E_a", "a_max", "U_A", "U_b",
     "Y_z", "Y_u", "Y_a", "Y_b", "S_A", "S_b",
 )
+#: Arrays a certificate carries when its set comes with a linear witness ``u = K_z z + K_a a``
+#: (hashed after the others, in this order).
+WITNESS_NAMES = ("K_z", "K_a")
 
 
 
@@ -86,10 +90,16 @@ def _producer(producer: str | None) -> str:
     return producer or f"invariant_sets {__version__}"
 
 
+def _names(arrays: dict[str, Any]) -> tuple[str, ...]:
+    """The array names of a certificate in hashing order (with the witness when it has one)."""
+    return ARRAY_NAMES + (WITNESS_NAMES if all(k in arrays for k in WITNESS_NAMES) else ())
+
+
 def arrays_hash(arrays: dict[str, np.ndarray]) -> str:
-    """SHA-256 over ``name, shape, float64 little-endian bytes`` of :data:`ARRAY_NAMES` in order."""
+    """SHA-256 over ``name, shape, float64 little-endian bytes`` of :data:`ARRAY_NAMES` in order
+    (then :data:`WITNESS_NAMES` when the certificate carries a witness)."""
     h = hashlib.sha256()
-    for name in ARRAY_NAMES:
+    for name in _names(arrays):
         arr = np.ascontiguousarray(np.asarray(arrays[name], dtype="<f8"))
         h.update(name.encode())
         h.update(json.dumps(list(arr.shape)).encode())
@@ -181,6 +191,7 @@ def save_certificate(
     algorithm: str | None = None,
     verification: VerificationResult | dict[str, Any] | None = None,
     producer: str | None = None,
+    witness: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> dict[str, Any]:
     """Write one certificate file atomically and return its metadata.
 
@@ -204,6 +215,9 @@ def save_certificate(
     producer : str, optional
         Name and version of the program that computed the set (e.g. ``"mytool 1.2"``), stored as
         ``producer``; default ``"invariant_sets <version>"``.
+    witness : (K_z, K_a), optional
+        The linear feedback ``u = K_z z + K_a a`` that holds the set for this model, stored (and
+        hashed) so that :func:`check_certificate` can repeat the facet-by-facet check.
     """
     path = Path(path)
     if not isinstance(P, Polytope) or not isinstance(S, Polytope):
@@ -215,6 +229,14 @@ def save_certificate(
         if lst is not None and len(lst) != n:
             raise ValueError(f"{name}: got {len(lst)} entries; allowed: one per state ({n})")
     arrays = certificate_arrays(P, system, S, C)
+    if witness is not None:
+        K_z = np.asarray(witness[0], float)
+        K_a = np.asarray(witness[1], float)
+        m, p = system.G.shape[1], system.E_a.shape[1]
+        if K_z.shape != (m, n) or K_a.reshape(m, -1).shape[1] != p:
+            raise ValueError(f"witness: got shapes {K_z.shape}, {K_a.shape}; allowed: ({m}, {n}), "
+                             f"({m}, {p})")
+        arrays["K_z"], arrays["K_a"] = K_z, K_a.reshape(m, p)
     if verification is None:
         verification = verify_rci(
             arrays["A"], arrays["b"], system, C_A=arrays["C_A"], C_b=arrays["C_b"],
@@ -264,6 +286,13 @@ class Certificate:
         return Polytope(self.arrays["S_A"], self.arrays["S_b"], n=self.arrays["F"].shape[0])
 
     @property
+    def witness(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The stored linear witness ``(K_z, K_a)``, or ``None``."""
+        if "K_z" not in self.arrays:
+            return None
+        return self.arrays["K_z"], self.arrays["K_a"]
+
+    @property
     def system(self) -> LinearSystem:
         """The model as a :class:`LinearSystem`."""
         a = self.arrays
@@ -307,7 +336,7 @@ def load_certificate(path: PathArg, rebuild_hint: str | None = None) -> Certific
             f"{path}: schema version {meta.get('schema_version')!r} is not the supported "
             f"{SCHEMA_VERSION}; {rebuild}"
         )
-    arrays = {k: contents[k] for k in ARRAY_NAMES}
+    arrays = {k: contents[k] for k in _names(contents)}
     digest = arrays_hash(arrays)
     if digest != meta.get("arrays_sha256"):
         raise CertificateError(
@@ -322,9 +351,15 @@ def check_certificate(path: PathArg, rebuild_hint: str | None = None) -> Verific
     :func:`load_certificate`)."""
     cert = load_certificate(path, rebuild_hint)
     a = cert.arrays
+    model = {k: a[k] for k in ARRAY_NAMES}
+    if cert.witness is not None:
+        # the facet check of the stored witness first; the vertex check decides if it fails
+        res = verify_rci_witness(a["A"], a["b"], model, cert.witness, C_A=a["C_A"], C_b=a["C_b"],
+                                 S_A=a["S_A"], S_b=a["S_b"])
+        if res.passed:
+            return res
     return verify_rci(
-        a["A"], a["b"], {k: a[k] for k in ARRAY_NAMES}, C_A=a["C_A"], C_b=a["C_b"],
-        S_A=a["S_A"], S_b=a["S_b"],
+        a["A"], a["b"], model, C_A=a["C_A"], C_b=a["C_b"], S_A=a["S_A"], S_b=a["S_b"],
     )
 
 
