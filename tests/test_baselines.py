@@ -194,8 +194,10 @@ def test_decoupling_feedforward_inverts_the_plant(machine_name):
         ctrl = B.DecouplingControl()
         ctrl.reset(traj, m)
         L = cp.L
-        fb = Feedback(k=k, x_m=p[0], y_N=p[1], theta=0.0, x_dot_m=v[0], y_dot_N=v[1],
-                      theta_dot=0.0, y_1=p[1], y_2=p[1])
+        # the controller sees readings only: the previous ones make its encoder speeds v
+        Ts = traj.Ts
+        ctrl.speeds.update(np.array([p[0] - v[0] * Ts, p[1] - v[1] * Ts, p[1] - v[1] * Ts]))
+        fb = Feedback(k=k, x_m=p[0], y_N=p[1], theta=0.0, y_1=p[1], y_2=p[1])
         u, info = ctrl.control(fb)
         acc = plant.accelerations((p[0], p[1], 0.0), (v[0], v[1], 0.0), u)
         assert acc[0] == pytest.approx(a[0], rel=1e-9, abs=1e-9)
@@ -358,22 +360,31 @@ def _loop_matrices(ctrl, m, x_bar: float, Ts: float = 1e-3):
     ctrl.reset(traj, m)
     n_i = ctrl.integ.size
     L = cp.L
+    # encoders (x_m, y_1, y_2) of the plant coordinates (x_m - x_bar, y_N, theta), linearised
+    C_enc = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, -L], [0.0, 1.0, L]])
+    off = np.array([x_bar, 0.0, 0.0])
+    # loop state: plant (q, qd), the controller's last encoder readings and commanded
+    # accelerations (its speed estimate), its integrators
+    n_z = 12 + n_i
 
     def ev(z):
-        ctrl.integ = z[6:].copy()
-        q, qd = z[:3], z[3:6]
-        fb = Feedback(k=1, x_m=x_bar + q[0], y_N=q[1], theta=q[2], x_dot_m=qd[0],
-                      y_dot_N=qd[1], theta_dot=qd[2], y_1=q[1] - L * q[2], y_2=q[1] + L * q[2])
+        ctrl.integ = z[12:].copy()
+        q = z[:3]
+        ctrl.speeds.reset()
+        ctrl.speeds.update(off + z[6:9])
+        ctrl.a_sent = z[9:12].copy()
+        enc = C_enc @ q
+        fb = Feedback(k=1, x_m=x_bar + enc[0], y_N=q[1], theta=q[2], y_1=enc[1], y_2=enc[2])
         u, _ = ctrl.control(fb)
-        return np.asarray(u, float), ctrl.integ.copy()
+        return np.asarray(u, float), np.concatenate([ctrl.a_sent, ctrl.integ])
 
-    u0, i0 = ev(np.zeros(6 + n_i))
+    u0, i0 = ev(np.zeros(n_z))
     assert np.allclose(u0, 0.0) and np.allclose(i0, 0.0)  # at rest on the reference: no action
     h = 1e-7
-    Ku = np.zeros((3, 6 + n_i))
-    KI = np.zeros((n_i, 6 + n_i))
-    for j in range(6 + n_i):
-        z = np.zeros(6 + n_i)
+    Ku = np.zeros((3, n_z))
+    KI = np.zeros((3 + n_i, n_z))
+    for j in range(n_z):
+        z = np.zeros(n_z)
         z[j] = h
         u, i_next = ev(z)
         Ku[:, j], KI[:, j] = u / h, i_next / h
@@ -385,8 +396,9 @@ def _loop_matrices(ctrl, m, x_bar: float, Ts: float = 1e-3):
     Ad, Bd = E[:6, :6], E[:6, 6:]
 
     def spectral_radius(g: float) -> float:
-        top = np.hstack([Ad, np.zeros((6, n_i))]) + g * Bd @ Ku
-        return float(np.max(np.abs(np.linalg.eigvals(np.vstack([top, KI])))))
+        top = np.hstack([Ad, np.zeros((6, 6 + n_i))]) + g * Bd @ Ku
+        enc = np.hstack([C_enc, np.zeros((3, 9 + n_i))])  # next step's "last readings"
+        return float(np.max(np.abs(np.linalg.eigvals(np.vstack([top, enc, KI])))))
 
     return spectral_radius
 

@@ -26,7 +26,8 @@ from mpc_gantry.machine.plant import DriveForce, GantryPlant, PlantOptions
 from mpc_gantry.machine.uncertainty import parse_uncertainty
 from mpc_gantry.models.force_budget import force_budget
 from mpc_gantry.sets import compute_pair
-from mpc_gantry.sets.problems import apriori_envelope, encoder_error, scenario_models
+from mpc_gantry.sets.envelope import apriori_envelope, encoder_error
+from mpc_gantry.sets.problems import scenario_models
 from mpc_gantry.workflows.campaign_run import perturbed_machine
 from mpc_gantry.workflows.runs import build_plant, build_trajectory, make_controller
 from mpc_gantry.workflows.scenario import load_scenario

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from mpc_gantry import cli
+from mpc_gantry.errors import NotCertifiableError
 from mpc_gantry.models.disturbance import measurement_extra
 from mpc_gantry.models.lti import UM, SegmentGrid, SwitchedBank
 from mpc_gantry.sets import compute_pair
@@ -73,8 +74,10 @@ def test_w_is_the_force_budget_of_the_declared_machine_and_checks_its_own_fixed_
     assert b.head_box >= sc.sets.w_contract
     assert all(t.value == 0.0 for t in b.terms if t.term.startswith("force constant"))
     checks = pair.consistency.checks
-    assert len(checks) == 3 and all(c["ok"] and c["implied"] <= c["assumed"]
+    # three channels and the error of the rebuilt head speed (it enters the head-force term)
+    assert len(checks) == 4 and all(c["ok"] and c["implied"] <= c["assumed"]
                                     for c in checks.values())
+    assert b.envelope.x_dot_error > 0
     # the sets' own extents imply less than the a-priori envelope the budget used
     assert any(c["implied"] < c["assumed"] for c in checks.values())
 
@@ -85,8 +88,15 @@ def test_a_declared_box_adds_its_terms_to_w(circle_7seg, tmp_path, nominal_pair)
                      extra='\n[uncertainty]\nky = { rel = 0.01, source = "test" }\n')
     sc = load_scenario(small)
     pair = compute_pair(sc, load_scenario_machine(sc))
+    def ky_term(budget):
+        return next(t.value for t in budget.terms if t.term == "force constant ky (both drives)")
+
+    assert ky_term(pair.budget) == pytest.approx(2 * 0.01 * 100.0 * 10.0)  # 1 % of 100 N/A, 10 A
+    assert ky_term(nominal.budget) == 0.0
+    # the total grows by the term and a little more: a larger W makes the rebuilt speeds less
+    # exact, which the speed-dependent terms pay (the fixed point of sets.envelope.scenario_budget)
     f1_added = pair.budget.beam_box[0] - nominal.budget.beam_box[0]
-    assert f1_added == pytest.approx(2 * 0.01 * 100.0 * 10.0)  # 1 % of 100 N/A at 10 A, 2 drives
+    assert 20.0 <= f1_added <= 20.0 * 1.01
 
 
 def test_measurement_error_reaches_the_angular_rate_through_the_stiffness(laser):
@@ -138,13 +148,41 @@ def test_noise_inside_its_declared_bound_certifies_and_enters_the_budget(circle_
 
 
 @pytest.mark.slow
-def test_a_declared_delay_fails_the_certificate_with_the_reason(circle_7seg, tmp_path):
-    delayed = _variant(circle_7seg, tmp_path, "delayed",
+def test_one_sample_of_delay_is_modelled_and_the_delayed_plant_certifies(circle_7seg, tmp_path):
+    """The pending inputs (and the head force the beam sees next) are states of the sets and
+    the MPCs: on the plant with one sample of input delay the bound holds and W is kept (the
+    undelayed design diverged to a 152 mm contour error there)."""
+    delayed = _variant(circle_7seg, tmp_path, "delayed", plant={"input_delay_steps": "1"},
                        extra='\n[uncertainty]\ndelay = { samples = 1, source = "test" }\n')
     cert = certify(str(delayed), cache_dir=tmp_path / "sets", compare=False)
+    assert cert.verdict == "PASS", cert.reasons
+    assert cert.pair.head.problem.delay == 1 and cert.pair.beam.problem.n == 8
+    assert "i_x pending" in cert.pair.head.extents
+    s = cert.summary()
+    bound = s["bounds"]["certified_contour_bound_m"]
+    assert bound <= 0.5e-3
+    assert s["achieved"]["max_contour_error_m"] <= bound
+    assert s["disturbance"]["max_utilisation"] <= 1.0
+    assert any("model the declared computation delay of 1" in r for r in cert.reasons)
+    # the delay term of the beam budget (the head force predicted one sample ahead) is there
+    assert any(t["term"].startswith("head force predicted") and t["value"] > 0
+               for t in s["w_budget"])
+
+
+@pytest.mark.slow
+def test_a_plant_delay_the_sets_do_not_model_fails_with_the_reason(circle_7seg, tmp_path):
+    lagging = _variant(circle_7seg, tmp_path, "lagging", plant={"input_delay_steps": "1"})
+    cert = certify(str(lagging), cache_dir=tmp_path / "sets", compare=False)
     assert cert.verdict == "FAIL"
-    assert any("computation delay" in r for r in cert.reasons)
-    assert "computation delay" in cert.summary()["assumptions"]["does_not_cover"][0]
+    assert any("is not the declared delay" in r for r in cert.reasons)
+
+
+def test_a_delay_of_two_samples_is_refused_naming_the_field(circle_7seg, tmp_path):
+    long = _variant(circle_7seg, tmp_path, "long",
+                    extra='\n[uncertainty]\ndelay = { samples = 2, source = "test" }\n')
+    sc = load_scenario(long)
+    with pytest.raises(NotCertifiableError, match="uncertainty.delay.samples = 2"):
+        compute_pair(sc, load_scenario_machine(sc))
 
 
 @pytest.mark.parametrize(

@@ -31,9 +31,11 @@ from typing import Any
 
 import numpy as np
 
+from mpc_gantry.control.estimation import BackwardDifference
 from mpc_gantry.control.interface import Feedback
 from mpc_gantry.errors import InputError
 from mpc_gantry.machine.parameters import ControlParams, Machine
+from mpc_gantry.models.lti import linearised_matrices
 from mpc_gantry.motion.reference import Trajectory
 from mpc_gantry.validation import check_number
 
@@ -93,9 +95,11 @@ class ReferenceSampler:
         return self.p[kk], self.v_c[kk], self.a_c[kk]
 
 
-def _drive_velocities(fb: Feedback, L: float) -> tuple[float, float]:
-    c = L * math.cos(fb.theta) * fb.theta_dot
-    return fb.y_dot_N - c, fb.y_dot_N + c
+def _encoder_speeds(diff: BackwardDifference, fb: Feedback, a_prev: np.ndarray) -> np.ndarray:
+    """Speeds of the head and the two drives from their encoders ``(x_m, y_1, y_2)`` [m/s]: the
+    encoder increment over one sample corrected by the last commanded accelerations ``a_prev``
+    [m/s^2], as an industrial drive computes them."""
+    return diff.update(np.array([fb.x_m, fb.y_1, fb.y_2]), a_prev)
 
 
 # ------------------------------------------------------------------------ independent axes
@@ -195,6 +199,8 @@ class IndependentAxisControl:
         self.tuning = self._tuning_arg or IndependentTuning.for_machine(machine)
         t = self.tuning
         self.Ts = float(traj.Ts)
+        self.speeds = BackwardDifference(self.Ts)
+        self.a_sent = np.zeros(3)
         self.ref = ReferenceSampler(traj, cp.d)
         tau = 2.0 * math.pi
         m_hat = np.array([cp.Me, cp.Mt / 2.0, cp.Mt / 2.0])
@@ -217,9 +223,8 @@ class IndependentAxisControl:
         if t is None:
             raise RuntimeError("control() called before reset()")
         p_r, v_r, a_r = self.ref.ref(fb.k)
-        v1, v2 = _drive_velocities(fb, self.cp.L)
         pos = np.array([fb.x_m, fb.y_1, fb.y_2])
-        vel = np.array([fb.x_dot_m, v1, v2])
+        vel = _encoder_speeds(self.speeds, fb, self.a_sent)
         p_ref = np.array([p_r[0], p_r[1], p_r[1]])
         v_ref = np.array([v_r[0], v_r[1], v_r[1]])
         a_ref = np.array([a_r[0], a_r[1], a_r[1]])
@@ -227,6 +232,7 @@ class IndependentAxisControl:
         e_v = v_cmd - vel
         ff = self.m_hat * a_ref if t.acceleration_ff else np.zeros(3)
         force = ff + self.Kv * e_v + self.integ
+        self.a_sent = force / self.m_hat
         self.integ = self.integ + self.Ki * self.Ts * e_v
         info = {"force_x_N": force[0], "force_1_N": force[1], "force_2_N": force[2],
                 "ff_1_N": ff[1], "ff_2_N": ff[2]}
@@ -426,6 +432,8 @@ class DecouplingControl:
         self.cp = cp
         self.tuning = self._tuning_arg or DecouplingTuning.for_machine(machine)
         self.Ts = float(traj.Ts)
+        self.speeds = BackwardDifference(self.Ts)
+        self.a_sent = np.zeros(3)
         self.ref = ReferenceSampler(traj, cp.d)
         self.integ = np.zeros(3)  # integrals of the (x, eta1, eta2) position errors [m s, rad s]
 
@@ -448,10 +456,13 @@ class DecouplingControl:
         F_eta1_ff = mt["m1"] * a_r[1] + mt["c1"] * v_r[1]
         F_eta2_ff = mt["c12"] * v_r[1] if t.full_modal_damping else 0.0
         # feedback on the decoupled errors
+        x_dot, v1, v2 = _encoder_speeds(self.speeds, fb, self.a_sent)
+        y_dot = 0.5 * (v1 + v2)
+        theta_dot = (v2 - v1) / (2.0 * cp.L * math.cos(fb.theta))
         eta1 = fb.y_N - phi12 * fb.theta
-        eta1_dot = fb.y_dot_N - phi12 * fb.theta_dot
+        eta1_dot = y_dot - phi12 * theta_dot
         e = np.array([p_r[0] - fb.x_m, p_r[1] - eta1, 0.0 - fb.theta])
-        e_dot = np.array([v_r[0] - fb.x_dot_m, v_r[1] - eta1_dot, 0.0 - fb.theta_dot])
+        e_dot = np.array([v_r[0] - x_dot, v_r[1] - eta1_dot, 0.0 - theta_dot])
         gains = (t.pid_gains(cp.Me), t.pid_gains(mt["m1"]), t.pid_gains(mt["m2"], mt["k2"]))
         fb_force = np.array([kp * e[i] + ki * self.integ[i] + kd * e_dot[i]
                              for i, (kp, ki, kd) in enumerate(gains)])
@@ -474,6 +485,11 @@ class DecouplingControl:
             F2 += cp.coulomb_y2 * s
         info = {"force_x_N": Fx, "force_1_N": F1, "force_2_N": F2, "phi12": phi12,
                 "eta1_err_m": e[1], "eta2_err_rad": e[2]}
+        # what the forces do to the rigid body (its inertia at the reference head position), for
+        # the drives' speed estimate
+        M = linearised_matrices(cp, float(p_r[0]))[0]
+        xdd, ydd, thdd = np.linalg.solve(M, np.array([Fx, F1 + F2, cp.L * (F2 - F1)]))
+        self.a_sent = np.array([xdd, ydd - cp.L * thdd, ydd + cp.L * thdd])
         return np.array([Fx / cp.kx, F1 / cp.ky, F2 / cp.ky]), info
 
     def observe(self, fb_next: Feedback) -> dict[str, Any]:

@@ -6,6 +6,10 @@ head force ``f_x = kx i_x - bx x_dot_m`` exactly, which the beam MPC receives as
 step 1 (later steps use the head's plan). After the plant step the controller measures the one-step
 residual of each axis' discrete model and reports its utilisation of the set ``W`` it was certified
 for: above 1 the guarantee does not cover that step.
+
+Encoders only: the controller reads positions, and rebuilds velocities from the last two readings
+and the inputs it sent (:class:`~mpc_gantry.control.estimation.DeadbeatVelocity`); the sets hold
+this measured state and W bounds its residual (docs/theory.md §5.5).
 """
 
 from __future__ import annotations
@@ -14,12 +18,13 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from mpc_gantry.control.estimation import DeadbeatVelocity
 from mpc_gantry.control.interface import Feedback
 from mpc_gantry.control.mpc import AxisMPC, PredictionModel
 from mpc_gantry.control.safety import MixedConstraints
 from mpc_gantry.control.settings import MPCSettings
 from mpc_gantry.machine.parameters import Machine
-from mpc_gantry.models.lti import MM_S, UM, beam_residual, beam_state, head_residual, head_state
+from mpc_gantry.models.lti import MM_S, UM, beam_state, head_state
 from mpc_gantry.motion.reference import Trajectory
 from mpc_gantry.sets.compute import AxisSet, SetPair
 
@@ -56,10 +61,10 @@ class MPCWeights(Protocol):
 
 
 def _mpc_models(axis_set: AxisSet, H: np.ndarray) -> list[PredictionModel]:
-    pb = axis_set.problem
+    # the systems the sets were computed for (their E_w maps the set's disturbance coordinates)
     return [
-        PredictionModel(F=m.F, G=m.G, E_a=m.E_a, E_w=m.E_w, W_A=r.W_A, W_b=r.W_b, H=H)
-        for m, r in zip(pb.models, pb.residuals, strict=True)
+        PredictionModel(F=s.F, G=s.G, E_a=s.E_a, E_w=s.E_w, W_A=s.W_A, W_b=s.W_b, H=H)
+        for s in axis_set.problem.systems
     ]
 
 
@@ -95,9 +100,11 @@ class BoundedErrorMPC:
         self.constrained = constrained
         self.name = "bounded-error MPC" if constrained else "MPC without sets"
         N = mpc_spec.horizon
-        # Weights: Q in 1/m^2 on errors in um -> Q * um^2; R in 1/A^2 unchanged.
-        hx = np.array([[1.0, 0.0, 0.0]])
-        hy = np.array([[1.0, 0.0, 0.0, 0.0, 0.0]])
+        # Weights: Q in 1/m^2 on errors in um -> Q * um^2; R in 1/A^2 unchanged. The tracked
+        # output is the position error, the first coordinate (delay states come after the model's)
+        self.delay = pair.head.problem.delay
+        hx = np.eye(1, pair.head.problem.n)
+        hy = np.eye(1, pair.beam.problem.n)
         # Condensed QP (inputs only): on the real bank it solved 2-3x faster than the sparse form
         # and closer to Clarabel's optimum (docs/mpc.md); both are checked exactly afterwards.
         set_x = MPCSettings(
@@ -121,7 +128,15 @@ class BoundedErrorMPC:
         )
         self.N = N
         self.grid = pair.grid
-        self._last: tuple[Feedback, float, np.ndarray, float, int] | None = None
+        self.est_x = DeadbeatVelocity()
+        self.est_y = DeadbeatVelocity()
+        self._last: tuple[int, float, np.ndarray, float, int] | None = None
+        self._next_k: int | None = None
+        # with delay: the inputs commanded last step (acting now) and the head force the beam
+        # model uses now (predicted last step); docs/theory.md §8.5
+        self._pend_x = 0.0
+        self._pend_y = np.zeros(2)
+        self._f_pend = 0.0
 
     def reset(self, traj: Trajectory, machine: Machine) -> None:
         """Prepare for a run along ``traj``.
@@ -142,7 +157,53 @@ class BoundedErrorMPC:
         self.a_x = np.concatenate([traj.a[:, 0], np.zeros(pad)])
         self.a_y = np.concatenate([traj.a[:, 1], np.zeros(pad)])
         self._last = None
+        self._next_k = None
+        self._pend_x, self._pend_y, self._f_pend = 0.0, np.zeros(2), 0.0
         self.K = K
+
+    def _head_force_preview(self, ix: float, x_dot: float, xi_x: np.ndarray, rx: Any
+                            ) -> tuple[float, np.ndarray]:
+        """The beam's known head force now and its preview over the horizon [N].
+
+        Without delay the head force of this step is fixed by the head's input just chosen and
+        the rebuilt speed. With one sample of delay the beam's known input is the head force of
+        the *next* step (its input is the one just chosen), with the head speed predicted from
+        the measured state by the nominal model: its error is the head's velocity residual, a
+        budget term.
+        """
+        cp, N = self.cp, self.N
+        if self.delay:
+            mx = self.pair.head.problem.models[0]
+            xi_next = mx.Ad @ xi_x + mx.Bd @ np.array([self._pend_x])
+            f0 = cp.kx * ix - cp.bx * float(xi_next[1]) * MM_S
+            shift = 1
+        else:
+            f0 = cp.kx * ix - cp.bx * x_dot
+            shift = 0
+        # the preview from the head plan (held at f0 where the plan is unavailable)
+        f_prev = np.full(N, f0)
+        if np.all(np.isfinite(rx.u_plan)) and np.all(np.isfinite(rx.z_pred)):
+            f_prev[1:] = (cp.kx * rx.u_plan[1:N, 0]
+                          - cp.bx * rx.z_pred[1 + shift:N + shift, 1] * MM_S)
+        f_bar = self.pair.beam.problem.info["f_bar_N"]
+        return f0, np.clip(f_prev, -f_bar, f_bar)
+
+    @staticmethod
+    def _head_reading(fb: Feedback) -> np.ndarray:
+        return np.array([fb.x_m / UM])
+
+    @staticmethod
+    def _beam_reading(fb: Feedback) -> np.ndarray:
+        return np.array([fb.y_N / UM, fb.theta / UM])
+
+    def _measured_states(self, fb: Feedback) -> tuple[np.ndarray, np.ndarray]:
+        """Measured plant states of both axes at ``fb.k`` (scaled): rebuilt in :meth:`observe`
+        after the previous step, or at rest at the first reading."""
+        if self._next_k != fb.k:
+            # first reading of a run (or a controller driven without observe): at standstill
+            self.est_x.start(self.pair.head.problem.models[0], self._head_reading(fb))
+            self.est_y.start(self.pair.beam.problem.models[0], self._beam_reading(fb))
+        return self.est_x.state, self.est_y.state
 
     def control(self, fb: Feedback) -> tuple[np.ndarray, dict[str, Any]]:
         """Inputs ``(i_x, i_1, i_2)`` [A] for feedback ``fb`` and what happened.
@@ -156,19 +217,20 @@ class BoundedErrorMPC:
         cp, traj, N = self.cp, self.traj, self.N
         xd, yd = traj.p[k]
         vx, vy = traj.v[k]
-        zx = head_state(xd, vx, fb.x_m, fb.x_dot_m)
+        xi_x, xi_y = self._measured_states(fb)
+        x_dot = float(xi_x[1]) * MM_S
+        zx = head_state(xd, vx, fb.x_m, x_dot)
+        if self.delay:
+            zx = np.append(zx, self._pend_x)
         rx = self.mpc_x.step(zx, self.a_x[k : k + N])
         ix = float(rx.u[0])
-        f0 = cp.kx * ix - cp.bx * fb.x_dot_m
-        # head force preview from the head plan (held at f0 where the plan is unavailable)
-        f_prev = np.full(N, f0)
-        if np.all(np.isfinite(rx.u_plan)) and np.all(np.isfinite(rx.z_pred)):
-            f_prev[1:] = cp.kx * rx.u_plan[1:, 0] - cp.bx * rx.z_pred[1:N, 1] * MM_S
-        f_bar = self.pair.beam.problem.info["f_bar_N"]
-        f_prev = np.clip(f_prev, -f_bar, f_bar)
+        f0, f_prev = self._head_force_preview(ix, x_dot, xi_x, rx)
         a_prev_y = np.column_stack([self.a_y[k : k + N], f_prev])
         seg = self.grid.segment_of(fb.x_m)
-        zy = beam_state(yd, vy, fb.y_N, fb.y_dot_N, fb.theta, fb.theta_dot, cp.d)
+        zy = beam_state(yd, vy, fb.y_N, float(xi_y[1]) * MM_S, fb.theta, float(xi_y[3]) * MM_S,
+                        cp.d)
+        if self.delay:
+            zy = np.concatenate([zy, self._pend_y, [self._f_pend]])
         ry = self.mpc_y.step(zy, a_prev_y, segment=seg)
         u = np.array([ix, float(ry.u[0]), float(ry.u[1])])
         events: list[str] = []
@@ -183,7 +245,7 @@ class BoundedErrorMPC:
             events.append(f"step {k}: head state outside its set")
         if not in_y:
             events.append(f"step {k}: beam state outside its set")
-        self._last = (fb, ix, u[1:].copy(), f0, seg)
+        self._last = (k, ix, u[1:].copy(), f0, seg)
         info = {
             "in_set_x": in_x,
             "in_set_y": in_y,
@@ -213,23 +275,30 @@ class BoundedErrorMPC:
         """
         if self._last is None:
             raise RuntimeError("observe() called before control()")
-        fb, ix, iy, f0, seg = self._last
+        k, ix, iy, f0, seg = self._last
         hx = self.pair.head.problem
         mx = hx.models[0]
-        r_x = head_residual(
-            mx, np.array([fb.x_m, fb.x_dot_m]), np.array([ix]),
-            np.array([fb_next.x_m, fb_next.x_dot_m]),
-        )  # fmt: skip
-        util_x = hx.residuals[0].utilisation(r_x)
         hy = self.pair.beam.problem
         my = hy.models[seg]
-        xi = np.array([fb.y_N, fb.y_dot_N, fb.theta, fb.theta_dot])
-        xi1 = np.array([fb_next.y_N, fb_next.y_dot_N, fb_next.theta, fb_next.theta_dot])
-        r_y = beam_residual(my, xi, iy, f0, xi1)
+        # residual of the measured state: next measured state minus the model's prediction from
+        # this one, with the inputs sent (what a machine's log can compute)
+        xi_x, xi_y = self.est_x.state, self.est_y.state
+        if self.delay:
+            # what acted during the step: last step's commands and its predicted head force
+            ix_a, iy_a, f_a = self._pend_x, self._pend_y.copy(), self._f_pend
+            self._pend_x, self._pend_y, self._f_pend = ix, iy.copy(), f0
+        else:
+            ix_a, iy_a, f_a = ix, iy, f0
+        g_x = mx.Bd @ np.array([ix_a])
+        g_y = my.Bd @ iy_a + my.Bd_known[:, 0] * f_a
+        r_x = self.est_x.advance(mx, self._head_reading(fb_next), g_x) - mx.Ad @ xi_x - g_x
+        r_y = self.est_y.advance(my, self._beam_reading(fb_next), g_y) - my.Ad @ xi_y - g_y
+        self._next_k = fb_next.k
+        util_x = hx.residuals[0].utilisation(r_x)
         util_y = hy.residuals[seg].utilisation(r_y)
         events: list[str] = []
         if util_x > 1.0:
-            events.append(f"step {fb.k}: head residual {util_x:.2f} x W (outside the certified W)")
+            events.append(f"step {k}: head residual {util_x:.2f} x W (outside the certified W)")
         if util_y > 1.0:
-            events.append(f"step {fb.k}: beam residual {util_y:.2f} x W (outside the certified W)")
+            events.append(f"step {k}: beam residual {util_y:.2f} x W (outside the certified W)")
         return {"util_x": util_x, "util_y": util_y, "events": events}

@@ -20,7 +20,11 @@ __all__ = ["Controller", "Feedback"]
 
 @dataclass(frozen=True)
 class Feedback:
-    """What a controller may use at step ``k`` (SI units).
+    """What a controller may use at step ``k`` (SI units): the encoder readings, nothing else.
+
+    A machine measures positions only; a controller rebuilds velocities itself, from these
+    readings and the inputs it sent (:mod:`mpc_gantry.control.estimation`). The plant's state
+    never reaches a controller (``tests/test_encoders_only.py``).
 
     Attributes
     ----------
@@ -30,9 +34,6 @@ class Feedback:
         Head position [m], beam position [m] and beam angle [rad] from the encoders
         (``y_N = (y_1 + y_2)/2``, ``theta = asin((y_2 - y_1) / 2L)``), quantised/noisy as the plant
         options say.
-    x_dot_m, y_dot_N, theta_dot : float
-        Velocities [m/s], [rad/s]. The plant's true velocities: the simulation assumes the drives'
-        velocity estimates are exact (a stated limitation, see docs/certification.md).
     y_1, y_2 : float
         Raw drive encoder positions [m].
     """
@@ -41,9 +42,6 @@ class Feedback:
     x_m: float
     y_N: float
     theta: float
-    x_dot_m: float
-    y_dot_N: float
-    theta_dot: float
     y_1: float
     y_2: float
 

@@ -88,6 +88,13 @@ class Envelope:
         Largest ``d |theta_ddot|`` [m/s^2] (the contract the beam set enforces).
     Ts : float
         Sampling period [s].
+    x_dot_error : float
+        Largest error of the head speed the controller rebuilds from its encoders [m/s]; the
+        known head force ``kx i_x - bx x_dot_m`` carries ``bx`` times it (the speeds above already
+        include it: they bound the true speeds).
+    f_x_prediction_error : float
+        With one sample of delay the beam's known head force is predicted one sample ahead from
+        the head's measured state; the bound on the prediction's error [N] (0 without delay).
     source : str
         Where the envelope comes from ("constraint box", "computed sets").
     """
@@ -100,11 +107,13 @@ class Envelope:
     theta_dot: float
     d_theta_ddot: float
     Ts: float
+    x_dot_error: float = 0.0
+    f_x_prediction_error: float = 0.0
     source: str = "constraint box"
 
     def __post_init__(self) -> None:
         for name in ("x_abs", "half_segment", "x_dot", "y_dot", "theta", "theta_dot",
-                     "d_theta_ddot"):
+                     "d_theta_ddot", "x_dot_error", "f_x_prediction_error"):
             check_number(f"envelope.{name}", getattr(self, name), low=0.0)
         check_number("envelope.Ts", self.Ts, low=0.0, low_open=True, unit="s")
 
@@ -294,6 +303,10 @@ def _beam_terms(cp: ControlParams, unc: Uncertainty, box: dict[str, tuple[float,
          2 * me_hi * env.x_abs * env.half_segment * thdd, "head range; segment width"),
         ("held head force over the sample d bx x_ddot Ts", d * _hi(box, cp, "bx") * x_ddot
          * env.Ts, "head viscous friction; head drive authority"),
+        ("head force from the rebuilt head speed d bx |v_hat - v|", d * cp.bx * env.x_dot_error,
+         "encoder error bound; head W (velocity rebuilt from two readings)"),
+        ("head force predicted one sample ahead (delay) d bx |r_v|",
+         d * env.f_x_prediction_error, "declared delay; head W (its velocity residual)"),
     ]
     return ([BudgetTerm("y.F_d1", n, v, "N", s) for n, v, s in f1]
             + [BudgetTerm("y.F_d2", n, v, "N m", s) for n, v, s in f2])

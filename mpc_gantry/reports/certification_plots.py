@@ -450,18 +450,25 @@ def _set_figure(ax: Axes, poly_proj: np.ndarray, poly_slice: np.ndarray | None, 
               frameon=False)
 
 
+def _pad(M: np.ndarray, n: int) -> np.ndarray:
+    """``M`` with zero columns up to ``n`` (the delay states of a set are projected out)."""
+    return np.hstack([M, np.zeros((M.shape[0], n - M.shape[1]))])
+
+
 def _plot_set_head(cert: Any) -> _Drawn:
     A, b = axis_polytope(cert.pair.head)
     zx, _ = reduced_trajectories(cert)
     # (e_x, x_dot_m - v^d): the speed error is what the head set really constrains
     M = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, -1.0]])
-    proj = support_points(A, b, M)
-    sl = support_points(A, b, M, A_eq=np.array([[0.0, 0.0, 1.0]]), b_eq=np.array([0.0]))
+    n = A.shape[1]  # 3, plus the pending input with a computation delay
+    proj = support_points(A, b, _pad(M, n))
+    sl = support_points(A, b, _pad(M, n), A_eq=_pad(np.array([[0.0, 0.0, 1.0]]), n),
+                        b_eq=np.array([0.0]))
     fig = new_figure(6.0, 4.8)
     ax = fig.add_subplot()
     _set_figure(ax, proj, sl, zx @ M.T, "e_x = x^d - x_m [µm]", "x_dot_m - v^d [mm/s]",
                 "slice at v^d = 0")
-    cap = (f"Head-axis set C ∩ P ({cert.pair.head.n_facets} facets in 3-D) projected onto "
+    cap = (f"Head-axis set C ∩ P ({cert.pair.head.n_facets} facets in {n}-D) projected onto "
            "(x^d - x_m, x_dot_m - v^d) over all reference speeds (shaded; boundary points from "
            "72 support LPs), its slice at v^d = 0 (dashed), and the closed-loop states of the "
            "run (red; true plant state).")
@@ -472,16 +479,17 @@ def _plot_set_beam(cert: Any) -> _Drawn:
     A, b = axis_polytope(cert.pair.beam)
     _, zy = reduced_trajectories(cert)
     M = np.array([[1.0, 0, 0, 0, 0], [0, 1.0, 0, 0, 0]])
-    proj = support_points(A, b, M)
+    n = A.shape[1]  # 5, plus the pending inputs and head force with a computation delay
+    proj = support_points(A, b, _pad(M, n))
     # slice at rest: y_dot_N = theta_dot = v^d = 0
     Aeq = np.array([[0, 0, 1.0, 0, 0], [0, 0, 0, 1.0, 0], [0, 0, 0, 0, 1.0]])
-    sl = support_points(A, b, M, A_eq=Aeq, b_eq=np.zeros(3))
+    sl = support_points(A, b, _pad(M, n), A_eq=_pad(Aeq, n), b_eq=np.zeros(3))
     fig = new_figure(6.0, 4.8)
     ax = fig.add_subplot()
     _set_figure(ax, proj, sl, zy @ M.T, "y^d + d - y_N [µm]", "theta [µrad]",
                 "slice at rest (y_dot_N = theta_dot = v^d = 0)")
     n_seg = len(cert.pair.beam.problem.models)
-    cap = (f"Beam-axes set C ∩ P ({cert.pair.beam.n_facets} facets in 5-D, one set shared by "
+    cap = (f"Beam-axes set C ∩ P ({cert.pair.beam.n_facets} facets in {n}-D, one set shared by "
            f"all {n_seg} segment models) projected onto (y^d + d - y_N, theta) (shaded), its "
            "slice at rest (dashed), and the closed-loop states (red). The tool's e_y adds "
            "-x_m theta to the first coordinate.")

@@ -1,11 +1,13 @@
 """The set layer: the verified invariant-set pair of a scenario and its certificate bank.
 
-Three modules, in the order a set pair is made:
+Four modules, in the order a set pair is made:
 
 * :mod:`~mpc_gantry.sets.problems` — the per-axis set problems assembled from the models and the
   error budget (input limits, the residual set ``W``, the known-input box, the contract between
   the axes, the state constraints ``S`` and the reference domain ``C``), and the design key that
   hashes everything they depend on;
+* :mod:`~mpc_gantry.sets.envelope` — the operating envelope and the force budget over it, with the
+  fixed point of the rebuilt speeds' errors (and, with delay, of the predicted head force);
 * :mod:`~mpc_gantry.sets.compute` — computation with :mod:`invariant_sets`, independent
   verification of every model, the consistency checks between the axes, and the certified bounds
   (:func:`compute_pair` returns a :class:`SetPair`);

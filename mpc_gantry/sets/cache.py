@@ -25,17 +25,25 @@ from mpc_gantry.machine.parameters import Machine
 from mpc_gantry.models.budget import Allocation
 from mpc_gantry.models.lti import MM_S
 
-from .compute import AxisSet, SetPair, axis_extents, compute_pair, pair_evidence, verify_axis
+from .compute import (
+    VERTEX_CHECK_MAX_DIM,
+    AxisSet,
+    SetPair,
+    axis_extents,
+    compute_pair,
+    pair_evidence,
+    verify_axis,
+)
+from .envelope import encoder_error, scenario_budget
 from .problems import (
     AxisProblem,
     SetScenario,
     beam_problem_for,
+    delay_samples,
     design_inputs,
     design_key,
-    encoder_error,
     head_force_bound,
     head_problem_for,
-    scenario_budget,
     scenario_models,
 )
 
@@ -118,8 +126,8 @@ def _axis_entries(
                 "system": sys_i,
                 "S": S,
                 "C": C,
-                "coordinates": list(mdl.state_names),
-                "units": list(mdl.state_units),
+                "coordinates": list(pb.state_names),
+                "units": list(pb.state_units),
                 "metadata": {
                     "axis": pb.axis,
                     "segment": i if pb.axis == "y" else None,
@@ -129,8 +137,8 @@ def _axis_entries(
                     "input_units": list(mdl.input_units),
                     "known_inputs": list(mdl.known_names),
                     "known_units": list(mdl.known_units),
-                    "disturbance": list(mdl.residual_names),
-                    "disturbance_units": list(mdl.residual_units),
+                    "disturbance": list(pb.residuals[i].names),
+                    "disturbance_units": list(pb.residuals[i].units),
                     "design_key": pair.key,
                     "scenario": scenario.name,
                     "machine": machine.name,
@@ -138,6 +146,7 @@ def _axis_entries(
                 },
                 "algorithm": ax.algorithm,
                 "verification": ax.verification,
+                "witness": None if ax.witness is None else ax.witness[i],
             }
         )
     return entries
@@ -180,6 +189,7 @@ def _stored_axis(
     """The axis set stored in the bank, after checking its models against ``pb``'s."""
     idx: list[int | None] = [None] if pb.axis == "x" else list(range(len(pb.systems)))
     first: Certificate | None = None
+    gains: list[tuple[np.ndarray, np.ndarray]] = []
     for i, sys_i in zip(idx, pb.systems, strict=True):
         c = certs.get(pb.axis + str(i))
         if c is None:
@@ -188,6 +198,8 @@ def _stored_axis(
             if not np.allclose(c.arrays[name], getattr(sys_i, name), rtol=1e-10, atol=1e-12):
                 raise _stale(c.path, f"stored {name} differs from the model this toolbox builds "
                                      "(stale or edited bank)")
+        if c.witness is not None:
+            gains.append(c.witness)
         if first is None:
             first = c
         elif not (np.array_equal(c.arrays["A"], first.arrays["A"])
@@ -197,7 +209,9 @@ def _stored_axis(
     A, b = first.arrays["A"], first.arrays["b"]
     # The evidence is recomputed from the arrays, never read from the stored metadata: a hash
     # catches accidents, not a bank whose facets were edited and re-hashed.
-    ver = verify_axis(pb, A, b) | {"recomputed_on_load": True}
+    witness = tuple(gains) if len(gains) == len(pb.systems) else None
+    ver = verify_axis(pb, A, b, witness, witness_first=True,
+                      vertex_check=pb.n <= VERTEX_CHECK_MAX_DIM) | {"recomputed_on_load": True}
     if not ver["passed"]:
         raise CacheError(f"{directory}: the stored {pb.axis}-axis set fails the independent "
                          f"verifier when re-checked from its arrays (worst margin "
@@ -213,6 +227,7 @@ def _stored_axis(
         wall_time_s=meta["wall_time_s"],
         verification=ver,
         extents=axis_extents(pb, A, b),
+        witness=witness,
     )
 
 
@@ -251,8 +266,10 @@ def load_pair(directory: str | Path, scenario: SetScenario, machine: Machine) ->
     alloc = Allocation(**meta["allocation"])
     budget = scenario_budget(scenario, machine, sm)
     e_meas = encoder_error(machine)
-    hp = head_problem_for(scenario, sm, alloc, budget, e_meas)
-    bp = beam_problem_for(scenario, sm, alloc, meta["beam"]["info"]["f_bar_N"], budget, e_meas)
+    delay = delay_samples(machine)
+    hp = head_problem_for(scenario, sm, alloc, budget, e_meas, delay)
+    bp = beam_problem_for(scenario, sm, alloc, meta["beam"]["info"]["f_bar_N"], budget, e_meas,
+                          delay)
     certs = {c.metadata["caller"]["axis"] + str(c.metadata["caller"]["segment"]): c
              for c in bank.certificates}
     head = _stored_axis(directory, hp, meta["head"], certs)

@@ -13,7 +13,7 @@ existence trials of the tolerance search (``verify_sets=False``), which never st
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,6 +27,7 @@ from invariant_sets import (
     max_rci,
     rpi_inner,
     verify_rci,
+    verify_rci_witness,
 )
 from mpc_gantry.errors import NotCertifiableError
 from mpc_gantry.machine.parameters import Machine
@@ -34,16 +35,16 @@ from mpc_gantry.models.budget import Allocation, CertifiedBounds, allocate, cert
 from mpc_gantry.models.force_budget import CHANNELS, Envelope, ForceBudget, force_budget
 from mpc_gantry.models.lti import MM_S, UM, SegmentGrid
 
+from .envelope import encoder_error, scenario_budget, speed_errors
 from .problems import (
     AxisProblem,
     ScenarioModels,
     SetScenario,
     beam_problem_for,
+    delay_samples,
     design_key,
-    encoder_error,
     head_force_bound,
     head_problem_for,
-    scenario_budget,
     scenario_models,
     tracking_gain,
 )
@@ -66,6 +67,10 @@ __all__ = [
 GROW_TIME_BUDGET_S = 120.0
 #: Scalings of the LQR input weight tried when the nominal witness gives no inner set.
 R_SCALES = (1.0, 10.0, 100.0, 1000.0, 0.1)
+#: Largest set dimension whose verification starts with the vertex check (the shipped 3- and 5-D
+#: sets); above it the witness check runs first (a 7-D delayed beam set's vertex enumeration ran
+#: for more than ten minutes).
+VERTEX_CHECK_MAX_DIM = 5
 
 
 @dataclass(frozen=True)
@@ -92,6 +97,10 @@ class AxisSet:
         The independent verifier's result (``passed``, ``worst_margin``, ``n_lps``...).
     extents : dict
         ``max |z_i|`` over ``C ∩ P`` per coordinate name (scaled units).
+    witness : tuple of (K, K_a) pairs, or None
+        The linear feedback that holds the set, one pair per model (scaled units): an inner set
+        comes with it, and the verifier checks it facet by facet (docs/theory.md §6.7). ``None``
+        for grown or maximal sets (no linear witness: the vertex check decides).
     """
 
     problem: AxisProblem
@@ -104,6 +113,7 @@ class AxisSet:
     wall_time_s: float
     verification: dict[str, Any]
     extents: dict[str, float]
+    witness: tuple[tuple[np.ndarray, np.ndarray], ...] | None = None
 
     @property
     def n_facets(self) -> int:
@@ -142,12 +152,69 @@ def set_extent(
     return float(np.max(h))
 
 
-def verify_axis(problem: AxisProblem, A: np.ndarray, b: np.ndarray) -> dict[str, Any]:
-    """Run the independent verifier on every model of the axis (result as plain data)."""
-    out = verify_rci(
-        A, b, list(problem.systems), problem.C_A, problem.C_b, problem.S_A, problem.S_b
-    )
-    return out.to_dict() | {"wall_time_s": float(out.wall_time_s)}
+def verify_axis(
+    problem: AxisProblem, A: np.ndarray, b: np.ndarray,
+    witness: tuple[tuple[np.ndarray, np.ndarray], ...] | None = None, witness_first: bool = False,
+    vertex_check: bool = True,
+) -> dict[str, Any]:
+    """Run the independent verifier on every model of the axis (result as plain data).
+
+    Two independent checks (docs/theory.md §6.6, §6.7): the vertex check, and with a witness the
+    facet-by-facet check of the witness feedback (no vertex enumeration; it can fail for a set
+    that is RCI under another input law). Either passing is a proof. The vertex check runs first
+    unless ``witness_first`` (a stored bank whose witness verified when it was built); the other
+    runs only when the first does not pass, and its result is kept beside. ``vertex_check``
+    False skips the vertex check whenever there is a witness (a set of too many dimensions for
+    vertex enumeration).
+    """
+    args = (list(problem.systems), problem.C_A, problem.C_b, problem.S_A, problem.S_b)
+
+    def vertices() -> dict[str, Any]:
+        v = verify_rci(A, b, *args)
+        return v.to_dict() | {"wall_time_s": float(v.wall_time_s), "method": "vertices"}
+
+    def facets() -> dict[str, Any]:
+        assert witness is not None
+        w = verify_rci_witness(A, b, args[0], list(witness), *args[1:])
+        margins = w.details.get("model_margins", [])
+        viols = w.details.get("model_input_violations", [0.0] * len(margins))
+        return w.to_dict() | {"wall_time_s": float(w.wall_time_s), "method": "witness",
+                              "failing_models": [i for i, (mg, vi) in enumerate(
+                                  zip(margins, viols, strict=True)) if mg < -w.tol or vi > w.tol]}
+
+    if witness is None:
+        return vertices()
+    if not vertex_check:
+        return facets()
+    first, second = (facets, vertices) if witness_first else (vertices, facets)
+    out = first()
+    if out["passed"]:
+        return out
+    other = second()
+    if other["passed"]:
+        return other | {"other_check": out}
+    out = out | {"other_check": other}
+    if out["worst_model"] is None:
+        # no result points at a model (vertex enumeration failed): take the witness's worst
+        out["worst_model"] = other["worst_model"]
+    return out
+
+
+def _designed_gains(problem: AxisProblem, indices: Sequence[int], per_model: bool, scale: float
+                    ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The witness of each model ``indices``: the tracking gain (one common gain, or one per model,
+    with ``R`` scaled by ``scale``) as a witness of the model's system (with delay: applied to the
+    one-step prediction)."""
+    gd = problem.gain_design
+    assert gd is not None
+    common = None if per_model else tracking_gain(
+        problem.models[gd.model_index], gd.vel_idx, gd.ref_idx, gd.Q, gd.R * scale)
+    out = []
+    for i in indices:
+        K, K_a = common if common is not None else tracking_gain(
+            problem.models[i], gd.vel_idx, gd.ref_idx, gd.Q, gd.R * scale)
+        out.append(problem.witness_of(i, K, K_a))
+    return out
 
 
 def _inner_seed(
@@ -167,15 +234,9 @@ def _inner_seed(
     seed: RCIResult | None = None
     for per_model in (False, True):
         for scale in R_SCALES:
-            K: np.ndarray | list[np.ndarray]
-            K_a: np.ndarray | list[np.ndarray]
-            if per_model:
-                gains = [tracking_gain(problem.models[i], gd.vel_idx, gd.ref_idx, gd.Q,
-                                       gd.R * scale) for i in active]
-                K, K_a = [g[0] for g in gains], [g[1] for g in gains]
-            else:
-                K, K_a = tracking_gain(problem.models[gd.model_index], gd.vel_idx, gd.ref_idx,
-                                       gd.Q, gd.R * scale)
+            gains = _designed_gains(problem, active, per_model, scale)
+            K = [g[0] for g in gains]
+            K_a = [g[1] for g in gains]
             seed = rpi_inner(systems, S, C, K=K, K_a=K_a)
             if seed.status == "converged":
                 seed.info["R_scale"] = scale
@@ -185,11 +246,27 @@ def _inner_seed(
     return seed
 
 
+def witness_gains(problem: AxisProblem, seed: RCIResult
+                  ) -> tuple[tuple[np.ndarray, np.ndarray], ...] | None:
+    """The inner set's feedback for every model of the axis (``None`` without a gain design).
+
+    A common gain serves every model; per-model gains are designed for every model with the
+    weights that made the seed converge (those of models outside the computation are what the
+    verifier then checks, like the models themselves).
+    """
+    if problem.gain_design is None or "R_scale" not in seed.info:
+        return None
+    return tuple(_designed_gains(problem, range(len(problem.models)),
+                                 bool(seed.info.get("per_model_gains")),
+                                 float(seed.info["R_scale"])))
+
+
 def _compute_once(
     problem: AxisProblem, active: list[int], S: Polytope, C: Polytope, algorithm: str,
     grow_iterations: int,
-) -> RCIResult:
-    """One computation of the axis set on the models ``active`` (not yet verified)."""
+) -> tuple[RCIResult, RCIResult]:
+    """One computation of the axis set on the models ``active`` (not yet verified): the result
+    and the inner seed it started from (the same object when the inner set is the result)."""
     systems: list[LinearSystem] = [problem.systems[i] for i in active]
     seed = _inner_seed(problem, active, S, C)
     res = seed
@@ -207,7 +284,7 @@ def _compute_once(
         res = max_rci(systems, S, C=C)
         if not res.rci:
             raise NotCertifiableError(f"{problem.axis}-axis: maximal RCI iteration: {res.message}")
-    return res
+    return res, seed
 
 
 def compute_axis(
@@ -241,22 +318,34 @@ def compute_axis(
     rounds = 0
     while True:
         rounds += 1
-        res = _compute_once(problem, active, S, C, algorithm, grow_iterations)
+        res, seed = _compute_once(problem, active, S, C, algorithm, grow_iterations)
         P = res.P.minimal(C)
         A, b = np.array(P.A), np.array(P.b)
+        # only the inner set itself is held by its seed's feedback
+        witness = witness_gains(problem, seed) if res is seed else None
         if not verify_set:
             # existence trials of the tolerance search only: nothing unverified is ever stored
             ver: dict[str, Any] = {
                 "passed": True, "worst_margin": float("nan"), "message": "not verified",
             }
             break
-        ver = verify_axis(problem, A, b)
+        # vertex counts explode with the dimension: a set with delay states is checked by its
+        # witness first (docs/theory.md §6.7)
+        low_dim = problem.n <= VERTEX_CHECK_MAX_DIM
+        ver = verify_axis(problem, A, b, witness, witness_first=not low_dim, vertex_check=low_dim)
         if ver["passed"] or len(active) == n_mod:
             break
-        bad = ver.get("worst_model")
-        if bad is None or bad in active:
+        # the models some check failed on join the computation
+        bad = set()
+        for r in (ver, ver.get("other_check", {})):
+            bad |= {int(i) for i in r.get("failing_models", [])}
+        if ver.get("worst_model") is not None:
+            bad.add(int(ver["worst_model"]))
+        if not bad - set(active):
             break
-        active = sorted(set(active) | {int(bad)})
+        active = sorted(set(active) | bad)
+    if ver.get("method") != "witness":
+        witness = None  # a witness is stored only when it verifies
     wall = time.perf_counter() - t0
     if not ver["passed"]:
         raise NotCertifiableError(
@@ -276,6 +365,7 @@ def compute_axis(
         wall_time_s=wall,
         verification=ver,
         extents=extents,
+        witness=witness,
     )
 
 
@@ -375,11 +465,12 @@ def compute_pair(
     alloc = allocate(ex, ey, st.theta_level, cp.d, cp.L, q_eff, sm.x_abs)
     budget = scenario_budget(scenario, machine, sm)
     say("head-axis set")
-    head = compute_axis(head_problem_for(scenario, sm, alloc, budget, e_meas),
+    delay = delay_samples(machine)
+    head = compute_axis(head_problem_for(scenario, sm, alloc, budget, e_meas, delay),
                         st.algorithm, st.grow_iterations, verify_sets)
     f_bar = head_force_bound(cp, head.extents["x_dot_m"] * MM_S)
     say(f"beam-axes set ({grid.count} segment models)")
-    beam = compute_axis(beam_problem_for(scenario, sm, alloc, f_bar, budget, e_meas),
+    beam = compute_axis(beam_problem_for(scenario, sm, alloc, f_bar, budget, e_meas, delay),
                         st.algorithm, st.grow_iterations, verify_sets)
     consistency, bounds = pair_evidence(machine, sm, budget, head, beam)
     if not consistency.ok:
@@ -418,7 +509,8 @@ def pair_evidence(machine: Machine, sm: ScenarioModels, budget: ForceBudget, hea
         The sets (their extents computed from their arrays).
     """
     cp = sm.cp
-    consistency = check_consistency(machine, budget, head, beam)
+    consistency = check_consistency(machine, budget, head, beam,
+                                    speed_errors(sm, budget, encoder_error(machine)))
     bounds = certified_bounds(
         e_head_max=head.extents["e_x"] * UM,
         theta_set_max=beam.extents["theta"] * UM,
@@ -441,7 +533,7 @@ def axis_extents(problem: AxisProblem, A: np.ndarray, b: np.ndarray) -> dict[str
     A, b : ndarray
         The facets of ``P``.
     """
-    names = problem.models[0].state_names
+    names = problem.state_names
     return {nm: set_extent(A, b, problem.C_A, problem.C_b, np.eye(len(names))[i])
             for i, nm in enumerate(names)}
 
@@ -450,13 +542,14 @@ def _ey_extent(beam: AxisSet, grid: SegmentGrid) -> float:
     """``max |z0 - x theta|`` over the beam set at both ends of the head range (scaled)."""
     ey_max = 0.0
     for x in (grid.lo, grid.hi):
-        c = np.zeros(5)
+        c = np.zeros(beam.problem.n)
         c[0], c[1] = 1.0, -x
         ey_max = max(ey_max, set_extent(beam.A, beam.b, beam.problem.C_A, beam.problem.C_b, c))
     return ey_max
 
 
-def set_envelope(used: Envelope, head: AxisSet, beam: AxisSet, e_theta: float) -> Envelope:
+def set_envelope(used: Envelope, head: AxisSet, beam: AxisSet, e_theta: float,
+                 speed_err: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Envelope:
     """The operating envelope the computed sets imply (their extents; contract and geometry as
     in the envelope the budget used).
 
@@ -468,22 +561,29 @@ def set_envelope(used: Envelope, head: AxisSet, beam: AxisSet, e_theta: float) -
         The computed sets.
     e_theta : float
         Error bound of the measured angle the sets hold [rad].
+    speed_err : (float, float, float)
+        Error bounds of the rebuilt head speed [m/s], beam speed [m/s] and beam rate [rad/s]
+        (the sets hold the rebuilt speeds; the budget is over the true ones).
     """
+    ex, ey, eth = speed_err
     return Envelope(
         x_abs=used.x_abs,
         half_segment=used.half_segment,
-        x_dot=head.extents["x_dot_m"] * MM_S,
-        y_dot=beam.extents["y_dot_N"] * MM_S,
+        x_dot=head.extents["x_dot_m"] * MM_S + ex,
+        y_dot=beam.extents["y_dot_N"] * MM_S + ey,
         theta=beam.extents["theta"] * UM + e_theta,
-        theta_dot=beam.extents["theta_dot"] * MM_S,
+        theta_dot=beam.extents["theta_dot"] * MM_S + eth,
         d_theta_ddot=used.d_theta_ddot,
         Ts=used.Ts,
+        x_dot_error=ex,
+        f_x_prediction_error=used.f_x_prediction_error,
         source="the computed sets' extents",
     )
 
 
 def check_consistency(
-    machine: Machine, budget: ForceBudget, head: AxisSet, beam: AxisSet
+    machine: Machine, budget: ForceBudget, head: AxisSet, beam: AxisSet,
+    speed_err: tuple[float, float, float],
 ) -> Consistency:
     """The fixed-point check: the budget the sets were computed for covers the budget their
     own extents imply (docs/theory.md §5).
@@ -500,12 +600,21 @@ def check_consistency(
         The budget the sets' W was computed from.
     head, beam : AxisSet
         The computed sets.
+    speed_err : (float, float, float)
+        Error bounds of the rebuilt speeds that the budget's W implies
+        (:func:`~mpc_gantry.sets.envelope.speed_errors`) [m/s, m/s, rad/s].
     """
     cp = machine.control_params()
-    env = set_envelope(budget.envelope, head, beam, encoder_error(machine) / cp.L)
+    env = set_envelope(budget.envelope, head, beam, encoder_error(machine) / cp.L, speed_err)
     implied = force_budget(cp, machine.uncertainty, env,
                            budget.safety_factor)
-    checks = {}
+    checks: dict[str, dict[str, Any]] = {}
+    used_env = budget.envelope
+    # the head-force term used the assumed head-speed error; the speeds include all three
+    checks["rebuilt head-speed error within the budget's"] = {
+        "assumed": used_env.x_dot_error, "implied": speed_err[0], "unit": "m/s",
+        "ok": speed_err[0] <= used_env.x_dot_error * (1 + 1e-12),
+    }
     for axis, unit in CHANNELS.items():
         used, need = budget.total(axis), implied.total(axis)
         checks[f"budget {axis} covers the sets' own envelope"] = {

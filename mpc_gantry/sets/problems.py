@@ -24,6 +24,7 @@ workflows that load scenario files, and needs only these fields of one.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 from collections.abc import Sequence
@@ -32,14 +33,21 @@ from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
-from invariant_sets import LinearSystem, Polytope, lqr_gain
+from invariant_sets import LinearSystem, lqr_gain
+from invariant_sets.delay import delayed_witness, pending_rows, with_input_delay
 from mpc_gantry import __version__
 from mpc_gantry.errors import NotCertifiableError
 from mpc_gantry.machine.parameters import ControlParams, Machine
 from mpc_gantry.models.budget import Allocation
-from mpc_gantry.models.disturbance import ResidualSet, measurement_extra, residual_set
-from mpc_gantry.models.force_budget import Envelope, ForceBudget, force_budget
+from mpc_gantry.models.disturbance import (
+    ResidualSet,
+    force_support,
+    kernel,
+    measured_residual_set,
+)
+from mpc_gantry.models.force_budget import ForceBudget
 from mpc_gantry.models.lti import MM_S, UM, AxisModel, SegmentGrid, SwitchedBank
+from mpc_gantry.models.measured_state import error_maps
 
 __all__ = [
     "SCHEMA_VERSION",
@@ -52,13 +60,12 @@ __all__ = [
     "Tolerances",
     "beam_problem",
     "beam_problem_for",
+    "delay_samples",
+    "delayed_problem",
     "design_inputs",
     "design_key",
     "SPEED_CAP_MARGIN",
     "THETA_DOT_CAP",
-    "apriori_envelope",
-    "encoder_error",
-    "scenario_budget",
     "head_force_bound",
     "head_problem",
     "head_problem_for",
@@ -69,7 +76,8 @@ __all__ = [
 
 #: Version of what goes into the design key (bump when the set problem changes meaning).
 #: 2: W from the force budget and the exact measurement-error propagation (no hand margins).
-SCHEMA_VERSION = 2
+#: 3: encoders only: W of the measured state with velocities rebuilt from the readings.
+SCHEMA_VERSION = 3
 #: The sets bound each axis' speed by the reference limit plus this [m/s].
 SPEED_CAP_MARGIN = 0.5
 #: The beam set bounds the angular rate by this [mrad/s].
@@ -235,6 +243,16 @@ class AxisProblem:
         Assumptions, for the report.
     gain_design : GainDesign or None
         How to redesign the witness when ``K`` does not give an inner set (None: use ``K``).
+    delay : int
+        Samples of input delay the systems include (0 or 1): the state is then
+        ``(z, pending inputs, pending delayed known inputs)`` (:func:`delayed_problem`).
+    delayed_known : tuple of int
+        Known-input columns of the undelayed models that are delayed too (the beam's head force).
+    base_systems : tuple of LinearSystem
+        The undelayed systems (a gain designed on them is turned into a witness of ``systems``);
+        empty when ``delay`` is 0 (then they are ``systems``).
+    extra_names, extra_units : tuple of str
+        Names and units of the delay states.
     """
 
     axis: str
@@ -249,6 +267,71 @@ class AxisProblem:
     K_a: np.ndarray
     info: dict[str, Any] = field(default_factory=dict)
     gain_design: GainDesign | None = None
+    delay: int = 0
+    delayed_known: tuple[int, ...] = ()
+    base_systems: tuple[LinearSystem, ...] = ()
+    extra_names: tuple[str, ...] = ()
+    extra_units: tuple[str, ...] = ()
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """Coordinates of the set's state (the model's, then the delay states)."""
+        return tuple(self.models[0].state_names) + self.extra_names
+
+    @property
+    def state_units(self) -> tuple[str, ...]:
+        """Units of :attr:`state_names`."""
+        return tuple(self.models[0].state_units) + self.extra_units
+
+    @property
+    def n(self) -> int:
+        """Dimension of the set's state."""
+        return len(self.state_names)
+
+    def witness_of(self, i: int, K: np.ndarray, K_a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The witness on model ``i``'s system of a gain ``(K, K_a)`` designed on the undelayed
+        model (unchanged without delay; applied to the one-step prediction with it)."""
+        if self.delay == 0:
+            return K, K_a
+        return delayed_witness(self.base_systems[i], K, K_a, self.delayed_known)
+
+
+def delayed_problem(problem: AxisProblem, delayed_known: tuple[int, ...] = ()) -> AxisProblem:
+    """The problem with one sample of computation delay: pending inputs (and the delayed known
+    inputs) as states, exactly (docs/theory.md §8.5).
+
+    Parameters
+    ----------
+    problem : AxisProblem
+        The undelayed problem.
+    delayed_known : tuple of int
+        Known-input columns fixed one sample before they act.
+    """
+    if problem.delay:
+        raise ValueError("problem: already delayed; allowed: an undelayed problem")
+    base = problem.systems
+    systems = tuple(with_input_delay(s, delayed_known) for s in base)
+    n = problem.models[0].F.shape[0]
+    extra = systems[0].F.shape[0] - n
+    pad = np.zeros((0, extra))
+
+    def padded(A: np.ndarray) -> np.ndarray:
+        return np.hstack([A, np.zeros((A.shape[0], extra))]) if A.size else pad
+
+    P_A, P_b = pending_rows(base[0], delayed_known)
+    m0 = problem.models[0]
+    names = tuple(f"{u} pending" for u in m0.input_names) + tuple(
+        f"{m0.known_names[i]} pending" for i in delayed_known)
+    units = tuple(m0.input_units) + tuple(m0.known_units[i] for i in delayed_known)
+    K, K_a = delayed_witness(base[0], problem.K, problem.K_a, delayed_known)
+    return dataclasses.replace(
+        problem, systems=systems,
+        S_A=np.vstack([padded(problem.S_A), P_A]), S_b=np.concatenate([problem.S_b, P_b]),
+        C_A=padded(problem.C_A), C_b=problem.C_b, K=K, K_a=K_a,
+        delay=1, delayed_known=tuple(delayed_known), base_systems=base,
+        extra_names=names, extra_units=units,
+        info=problem.info | {"delay_samples": 1},
+    )
 
 
 def _box_rows(idx: list[int], half: list[float], n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -330,9 +413,8 @@ def head_problem(
     e_meas : float
         Bound on the error of one encoder reading, ``q/2 + n_bar`` [m].
     """
-    e_um = e_meas / UM
-    res = residual_set(model, np.array([w_head]),
-                       extra=measurement_extra(model, np.array([e_um, 0.0])))
+    # encoders only: the set holds the measured position and the rebuilt velocity
+    res = measured_residual_set(model, np.array([w_head]), np.array([e_meas / UM]))
     U_A = np.array([[1.0], [-1.0]])
     U_b = np.array([cp.ix_max, cp.ix_max])
     sys = LinearSystem(
@@ -340,7 +422,7 @@ def head_problem(
         G=model.G,
         E_a=model.E_a,
         a_max=np.array([a_max]),
-        E_w=model.E_w,
+        E_w=model.E_w @ res.lift_matrix,
         W_A=res.W_A,
         W_b=res.W_b,
         U_A=U_A,
@@ -404,15 +486,33 @@ def theta_ddot_rows(model: AxisModel, d: float) -> tuple[np.ndarray, np.ndarray,
     return d * np.vstack([Yz0, YzT]), d * np.vstack([Yu0, YuT]), d * np.vstack([Ya0, YaT])
 
 
-def _theta_ddot_w_margin(model: AxisModel, res: ResidualSet, w_box: np.ndarray, d: float) -> float:
-    """Largest ``d |theta_ddot|`` that the unknown beam disturbance adds at the end of a sample."""
+def _theta_ddot_w_margin(
+    model: AxisModel, previous: Sequence[AxisModel], w_box: np.ndarray, e_pos: np.ndarray, d: float
+) -> float:
+    """Largest gap between the true ``d |theta_ddot|`` and the one the rows bound.
+
+    The rows are written on the measured state ``xi_hat = xi + eps``. At the start of the sample
+    the true value differs by ``row eps(k)``; at its end by ``row (r(k) - Ad eps(k))`` (the true
+    end state is ``Ad xi_hat + g - Ad eps(k) + r(k)``); at any instant the unknown force adds
+    ``|Bc_w[3]| w`` directly (the head-force error from the rebuilt head speed is one of its
+    terms). ``eps(k)`` may come from any model of ``previous`` (a segment switch); every part is
+    bounded exactly by its support (docs/theory.md §5.3, §5.5).
+    """
     s = model.plant_scale
-    row = model.Ac[3] * s
+    row = model.Ac[3] * s  # theta_ddot per scaled plant coordinate
     direct = float(np.abs(model.Bc_w[3]) @ w_box)
-    # the residual set is bounded and non-empty (residual_set builds it so): finite support
-    h = Polytope(res.W_A, res.W_b).support(np.vstack([row, -row]))
-    via_state = max(0.0, float(np.max(h)))
-    return d * (direct + via_state)
+    kern_now = kernel(model)
+    end_now = float(force_support(kern_now, row[None, :], w_box)[0])
+    worst = 0.0
+    for pm in previous:
+        mp = error_maps(model, pm)
+        kern_prev = kernel(pm)
+        rows = np.vstack([row, row @ model.Ad])
+        noise = np.abs(rows @ mp.E_n_cur) @ e_pos + np.abs(rows @ mp.E_n_prev) @ e_pos
+        forces = force_support(kern_prev, rows @ mp.E_r, w_box)
+        start, end = noise + forces
+        worst = max(worst, float(start), float(end) + end_now)
+    return d * (direct + worst)
 
 
 def _beam_systems(
@@ -431,7 +531,7 @@ def _beam_systems(
                 G=mdl.G,
                 E_a=mdl.E_a,
                 a_max=np.array([a_max, f_bar]),
-                E_w=mdl.E_w,
+                E_w=mdl.E_w @ res.lift_matrix,
                 W_A=res.W_A,
                 W_b=res.W_b,
                 U_A=U_A,
@@ -503,12 +603,14 @@ def beam_problem(
     """
     w = np.array(w_box, dtype=float)
     # y_N = (y1 + y2)/2 is known to e_meas; theta = asin((y2 - y1)/2L) to e_meas / L [urad].
-    e_plant = np.array([e_meas / UM, 0.0, e_meas / cp.L / UM, 0.0])
+    # Velocities are rebuilt from two readings by the model of the last step, which after a
+    # segment switch is another segment's: every W covers every model as the previous one.
+    e_pos = np.array([e_meas / UM, e_meas / cp.L / UM])
     residuals = []
     w_marg = 0.0
     for mdl in bank.beams:
-        res = residual_set(mdl, w, extra=measurement_extra(mdl, e_plant))
-        w_marg = max(w_marg, _theta_ddot_w_margin(mdl, res, w, cp.d))
+        res = measured_residual_set(mdl, w, e_pos, previous=tuple(bank.beams))
+        w_marg = max(w_marg, _theta_ddot_w_margin(mdl, bank.beams, w, e_pos, cp.d))
         residuals.append(res)
     lim = w_contract - w_marg
     if lim <= 0:
@@ -589,75 +691,45 @@ def scenario_models(scenario: SetScenario, machine: Machine) -> ScenarioModels:
     return ScenarioModels(cp=cp, grid=grid, bank=SwitchedBank.build(cp, scenario.Ts, grid))
 
 
-def encoder_error(machine: Machine) -> float:
-    """Bound on the error of one encoder reading [m]: half the step plus the declared noise."""
-    return 0.5 * machine.control_params().encoder_m + machine.uncertainty.noise_bound_m
-
-
-def apriori_envelope(scenario: SetScenario, sm: ScenarioModels, e_meas: float) -> Envelope:
-    """The operating envelope the state constraints of the sets impose (sound a priori: a set
-    lies inside its constraints, so its extents never exceed these).
-
-    Parameters
-    ----------
-    scenario : SetScenario
-        Feed limits, contract and angle level.
-    sm : ScenarioModels
-        Models and segment grid.
-    e_meas : float
-        Encoder error bound [m] (the angle the sets hold is measured).
-    """
-    st = scenario.sets
-    v_x, v_y = scenario.feed.v_max
-    g = sm.grid
-    return Envelope(
-        x_abs=sm.x_abs,
-        half_segment=0.5 * (g.hi - g.lo) / g.count,
-        x_dot=v_x + SPEED_CAP_MARGIN,
-        y_dot=v_y + SPEED_CAP_MARGIN,
-        theta=st.theta_level + e_meas / sm.cp.L,
-        theta_dot=THETA_DOT_CAP * MM_S,
-        d_theta_ddot=st.w_contract,
-        Ts=scenario.Ts,
-        source="the sets' state constraints",
-    )
-
-
-def scenario_budget(scenario: SetScenario, machine: Machine, sm: ScenarioModels) -> ForceBudget:
-    """The force budget of a scenario over its a-priori envelope (docs/theory.md §5).
-
-    Parameters
-    ----------
-    scenario : SetScenario
-        The scenario (envelope, safety factor).
-    machine : Machine
-        The machine with its declared uncertainty.
-    sm : ScenarioModels
-        Models and segment grid.
-    """
-    env = apriori_envelope(scenario, sm, encoder_error(machine))
-    return force_budget(sm.cp, machine.uncertainty, env, scenario.sets.safety_factor)
-
-
 def head_force_bound(cp: ControlParams, v_head_max: float) -> float:
     """Bound on the known head force ``|f_x|`` [N] for head speeds up to ``v_head_max`` [m/s]."""
     return cp.kx * cp.ix_max + cp.bx * v_head_max
 
 
+def delay_samples(machine: Machine) -> int:
+    """The whole samples of computation delay the sets are computed for (0 or 1).
+
+    Raises
+    ------
+    NotCertifiableError
+        For a delay of more than one sample (not modelled; a fraction is judged, not modelled).
+    """
+    n = int(machine.uncertainty.delay.samples)
+    if n > 1:
+        raise NotCertifiableError(f"uncertainty.delay.samples = {n}: delays of more than one "
+                                  "sample are not modelled (allowed: 0 or 1)")
+    return n
+
+
 def head_problem_for(
     scenario: SetScenario, sm: ScenarioModels, alloc: Allocation, budget: ForceBudget,
-    e_meas: float,
+    e_meas: float, delay: int = 0,
 ) -> AxisProblem:
-    """:func:`head_problem` with the scenario's head-axis reference limits and budget."""
-    return head_problem(sm.cp, sm.bank.head, alloc, scenario.feed.v_max[0],
-                        scenario.feed.a_max[0], budget.head_box, e_meas)
+    """:func:`head_problem` with the scenario's head-axis reference limits and budget, with the
+    pending input as a state when ``delay`` is 1."""
+    pb = head_problem(sm.cp, sm.bank.head, alloc, scenario.feed.v_max[0],
+                      scenario.feed.a_max[0], budget.head_box, e_meas)
+    return delayed_problem(pb) if delay else pb
 
 
 def beam_problem_for(
     scenario: SetScenario, sm: ScenarioModels, alloc: Allocation, f_bar: float,
-    budget: ForceBudget, e_meas: float,
+    budget: ForceBudget, e_meas: float, delay: int = 0,
 ) -> AxisProblem:
-    """:func:`beam_problem` with the scenario's beam-axis limits, contract and budget."""
+    """:func:`beam_problem` with the scenario's beam-axis limits, contract and budget; with
+    ``delay`` 1 the pending inputs and the head force (fixed by the head's pending input one
+    sample ahead) are states."""
     st = scenario.sets
-    return beam_problem(sm.cp, sm.bank, alloc, scenario.feed.v_max[1], scenario.feed.a_max[1],
-                        f_bar, st.w_contract, budget.beam_box, e_meas)
+    pb = beam_problem(sm.cp, sm.bank, alloc, scenario.feed.v_max[1], scenario.feed.a_max[1],
+                      f_bar, st.w_contract, budget.beam_box, e_meas)
+    return delayed_problem(pb, delayed_known=(1,)) if delay else pb

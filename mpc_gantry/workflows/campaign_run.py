@@ -442,7 +442,10 @@ def _run_one(spec: RunSpec, scenario: Scenario, bank_dir: str,
         _limit_iterations(ctrl.mpc_x, set(f.solver_fail_steps))
     progress = None if f.die_step is None else _die_after(f.die_step, f.die_once_marker)
     res = simulate(sim_plant, ctrl, traj, machine, progress=progress)
-    verdict, reasons = judge(pair, res, scenario, bound)
+    # judged like a certificate: the readings against the declared bound, the run's delay
+    # against the declared one (a run outside the declared machine is flagged, not passed)
+    verdict, reasons = judge(pair, res, scenario, bound, machine,
+                             plant_delay=spec.input_delay_steps)
     out: dict[str, Any] = {"bound_m": bound, "path_length_m": path.length}
     out.update(_evaluate(res, guard, bound, outside, verdict))
     out["reasons"] = reasons

@@ -242,24 +242,26 @@ class Certification:
             f"{unc.noise_bound_m:.3g} m of the true position",
             "the forces the models leave out stay within the force budget (w_budget) over the "
             "envelope of the sets' state constraints",
-            "the controller reads the drives' velocities without error (the simulated plant's "
-            "own velocities)",
-            "the input computed from sample k acts during sample k (no computation delay)",
+            "the controller reads encoder positions only and rebuilds velocities from two "
+            "readings and the inputs it sent; the machine is at rest when the run starts",
+            f"the input computed from sample k acts from sample k + {unc.delay.samples} (the "
+            "declared computation delay, modelled exactly: pending inputs are states)",
         ]
         not_covered = [
             "forces or parameter errors beyond the declared uncertainty",
             "errors between sampling instants beyond the sampled bound",
-            "a computation delay (the declared delay must be 0 for this version)",
+            "a computation delay other than the declared whole samples (0 or 1; a fraction is "
+            "not modelled)",
         ]
-        if unc.delay.total > 0:
-            not_covered.insert(0, f"the declared computation delay of {unc.delay.total:g} "
+        if unc.delay.fraction > 0:
+            not_covered.insert(0, f"the declared fractional delay of {unc.delay.fraction:g} "
                                   "samples: not modelled by this version")
         return {"assumes": assumes, "does_not_cover": not_covered}
 
 
 def judge(
     pair: SetPair, res: SimulationResult, scenario: Scenario, bound: float,
-    machine: Machine | None = None,
+    machine: Machine | None = None, plant_delay: int | None = None,
 ) -> tuple[str, list[str]]:
     """PASS/FAIL and the reasons (every failed link is listed; PASS lists what was checked).
 
@@ -275,7 +277,9 @@ def judge(
         Certified contour bound for the run's path [m].
     machine : Machine, optional
         The machine with its declared uncertainty: the run's encoder readings are judged
-        against the declared error bound, and a declared delay fails the verdict.
+        against the declared error bound, and its delay against the declared one.
+    plant_delay : int, optional
+        The input delay of the plant the run simulated [samples]; the scenario's by default.
 
     Returns
     -------
@@ -329,6 +333,8 @@ def judge(
           "achieved per-axis errors exceed the certified per-axis bounds")
     if machine is not None:
         _judge_declarations(machine, res, check)
+        _judge_delay(machine, pair, scenario.plant.input_delay_steps
+                     if plant_delay is None else plant_delay, check)
     return ("PASS" if not fails else "FAIL"), (fails if fails else ok)
 
 
@@ -347,10 +353,26 @@ def _judge_declarations(machine: Machine, res: SimulationResult,
               f"{n_out} of {err.size} encoder readings outside the declared bound q/2 + n_bar = "
               f"{bound:.3g} m (worst {np.nanmax(err) if np.any(np.isfinite(err)) else err[0]:.3g}"
               " m): the certificate does not cover this noise")
-    check(unc.delay.total == 0,
-          "no computation delay declared",
-          f"the machine declares a computation delay of {unc.delay.total:g} samples, which "
-          "this version does not model: the certificate cannot cover it")
+
+
+def _judge_delay(machine: Machine, pair: SetPair, plant: int,
+                 check: Callable[[bool, str, str], None]) -> None:
+    """The declared computation delay must be what the sets model and what the plant has."""
+    delay = machine.uncertainty.delay
+    modelled = {pair.head.problem.delay, pair.beam.problem.delay}
+    check(delay.fraction == 0.0,
+          "no fractional computation delay declared",
+          f"the machine declares a fractional delay of {delay.fraction:g} samples, which this "
+          "version does not model: the certificate cannot cover it")
+    check(modelled == {delay.samples},
+          f"the sets model the declared computation delay of {delay.samples} samples"
+          if delay.samples else "no computation delay declared",
+          f"the sets model a delay of {sorted(modelled)} samples, the machine declares "
+          f"{delay.samples}")
+    check(plant == delay.samples,
+          f"the simulated plant's input delay ({plant} samples) is the declared one",
+          f"the simulated plant's input delay ({plant} samples) is not the declared delay "
+          f"({delay.samples} samples): the run does not test the certificate's machine")
 
 
 def certify(

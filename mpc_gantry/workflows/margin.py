@@ -100,7 +100,8 @@ def robustness_margin(
         A declared computation delay (not modelled by this version).
     """
     from mpc_gantry.sets import compute_pair
-    from mpc_gantry.sets.problems import scenario_budget, scenario_models
+    from mpc_gantry.sets.envelope import scenario_budget
+    from mpc_gantry.sets.problems import scenario_models
 
     rel_tol = check_number("rel_tol", rel_tol, low=0.0, high=1.0, low_open=True, high_open=True)
     lambda_max = check_number("lambda_max", lambda_max, low=1.0, high=1e6)

@@ -109,13 +109,11 @@ class SimulationResult:
         return fig
 
 
-def feedback_from(plant: Any, meas: Any, k: int, L: float) -> Feedback:
-    """Build the controller's feedback from a plant measurement (encoders) and true velocities.
+def feedback_from(meas: Any, k: int, L: float) -> Feedback:
+    """Build the controller's feedback from a plant measurement: encoder readings only.
 
     Parameters
     ----------
-    plant : GantryPlant
-        Source of the true velocities ``qd``.
     meas : Measurement
         Encoder readings ``x_m``, ``y_1``, ``y_2`` [m].
     k : int
@@ -129,15 +127,11 @@ def feedback_from(plant: Any, meas: Any, k: int, L: float) -> Feedback:
     """
     y1, y2 = float(meas.y_1), float(meas.y_2)
     s = max(-1.0, min(1.0, (y2 - y1) / (2.0 * L)))
-    qd = plant.qd
     return Feedback(
         k=k,
         x_m=float(meas.x_m),
         y_N=0.5 * (y1 + y2),
         theta=math.asin(s),
-        x_dot_m=float(qd[0]),
-        y_dot_N=float(qd[1]),
-        theta_dot=float(qd[2]),
         y_1=y1,
         y_2=y2,
     )
@@ -210,7 +204,7 @@ def simulate(
     # bounds by q/2 + n_bar: logged so that a run can be judged against the declared bound.
     meas_err = np.zeros(K + 1)
     meas_err[0] = _reading_error(meas)
-    fb = feedback_from(plant, meas, 0, cp.L)
+    fb = feedback_from(meas, 0, cp.L)
     q[0], qd[0] = plant.q, plant.qd
     tool[0] = plant.end_effector()
     for k in range(K):
@@ -222,7 +216,7 @@ def simulate(
         u_app[k] = plant.applied_input()
         q[k + 1], qd[k + 1] = plant.q, plant.qd
         tool[k + 1] = plant.end_effector()
-        fb = feedback_from(plant, meas, k + 1, cp.L)
+        fb = feedback_from(meas, k + 1, cp.L)
         post = controller.observe(fb)
         # both reports may carry events: merge them, never let one dict overwrite the other's
         events.extend(info.get("events", ()))

@@ -1,0 +1,111 @@
+"""Cost of the real-machine design (encoders only, one sample of delay), side by side in one run.
+
+Not a test: prints a table and writes ``benchmarks/results/bench_real_machine.json``.
+
+Two designs of the same scenario are built from scratch in a temporary cache and certified on the
+high-fidelity plant, one after the other in one process:
+
+* ``no delay``: the scenario as shipped (encoders only: velocities rebuilt from two readings);
+* ``delay 1``: the same with ``[uncertainty] delay = { samples = 1 }`` declared and the plant's
+  ``input_delay_steps = 1`` (the pending inputs and the head force as states: head 4, beam 8).
+
+For each: the offline time (set computation and verification, cold), the time to load and
+re-verify the stored bank, the online MPC solve times per axis (median, p99, from the run's own
+log) and the certified and achieved bounds. Only ratios within one run mean anything on a shared
+machine.
+
+Usage: ``python benchmarks/bench_real_machine.py [--scenario yuan2019_circle]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import re
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from mpc_gantry.fileio import write_atomic
+from mpc_gantry.sets.cache import load_pair
+from mpc_gantry.workflows.certification import certify
+from mpc_gantry.workflows.runs import load_scenario_machine
+from mpc_gantry.workflows.scenario import load_scenario, resolve_scenario_path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+
+
+def _delayed_copy(src: Path, out: Path) -> Path:
+    text = src.read_text()
+    text = re.sub(r'name = "[^"]+"', 'name = "delayed"', text, count=1)
+    if re.search(r"(?m)^input_delay_steps = .*$", text):
+        text = re.sub(r"(?m)^input_delay_steps = .*$", "input_delay_steps = 1", text)
+    else:
+        text = text.replace("[plant]\n", "[plant]\ninput_delay_steps = 1\n", 1)
+    text += '\n[uncertainty]\ndelay = { samples = 1, source = "benchmark" }\n'
+    out.write_text(text)
+    return out
+
+
+def _measure(name: str, path: Path, cache: Path) -> dict[str, Any]:
+    t0 = time.perf_counter()
+    cert = certify(str(path), cache_dir=cache, compare=False)
+    cold = time.perf_counter() - t0
+    sc = load_scenario(str(path))
+    m = load_scenario_machine(sc)
+    bank = next(p for p in cache.iterdir() if p.is_dir() and p.name.startswith(sc.name))
+    t0 = time.perf_counter()
+    load_pair(bank, sc, m)
+    load = time.perf_counter() - t0
+    s = cert.summary()
+    st = s["solve_time_s"]
+    return {
+        "design": name,
+        "verdict": cert.verdict,
+        "states": [cert.pair.head.problem.n, cert.pair.beam.problem.n],
+        "facets": [cert.pair.head.n_facets, cert.pair.beam.n_facets],
+        "set_computation_s": [cert.pair.head.wall_time_s, cert.pair.beam.wall_time_s],
+        "certify_cold_s": cold,
+        "load_and_reverify_s": load,
+        "solve_median_us": [st["x"]["median"] * 1e6, st["y"]["median"] * 1e6],
+        "solve_p99_us": [st["x"]["p99"] * 1e6, st["y"]["p99"] * 1e6],
+        "certified_um": s["bounds"]["certified_contour_bound_m"] * 1e6,
+        "achieved_um": s["achieved"]["max_contour_error_m"] * 1e6,
+        "w_use": s["disturbance"]["max_utilisation"],
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="yuan2019_circle")
+    args = ap.parse_args()
+    src = resolve_scenario_path(args.scenario)
+    rows: list[dict[str, Any]] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        t = Path(tmp)
+        rows.append(_measure("no delay", src, t / "sets0"))
+        rows.append(_measure("delay 1", _delayed_copy(src, t / "delayed.toml"), t / "sets1"))
+    head = ("design", "verdict", "states", "facets", "sets [s]", "cold [s]", "load [s]",
+            "median [us] x/y", "p99 [us] x/y", "certified [um]", "achieved [um]", "W use")
+    print(" | ".join(head))
+    for r in rows:
+        print(" | ".join([
+            str(r["design"]), str(r["verdict"]), "/".join(map(str, r["states"])),
+            "/".join(map(str, r["facets"])),
+            "/".join(f"{v:.1f}" for v in r["set_computation_s"]),
+            f"{r['certify_cold_s']:.1f}", f"{r['load_and_reverify_s']:.1f}",
+            "/".join(f"{v:.0f}" for v in r["solve_median_us"]),
+            "/".join(f"{v:.0f}" for v in r["solve_p99_us"]),
+            f"{r['certified_um']:.1f}", f"{r['achieved_um']:.1f}", f"{r['w_use']:.2f}",
+        ]))
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    out = {"scenario": args.scenario, "machine": platform.node(), "rows": rows,
+           "python": platform.python_version()}
+    write_atomic(RESULTS / "bench_real_machine.json", json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,170 @@
+"""The operating envelope of a scenario and the force budget over it (docs/theory.md §5.4).
+
+The budget is bounded over the envelope the sets' state constraints impose, with the true speeds
+(the sets hold the speeds rebuilt from the encoders, whose error depends on W, and W on the budget:
+:func:`scenario_budget` iterates the two to a fixed point). With one sample of delay the beam's head
+force is predicted one sample ahead, and the prediction's error, which the head's W bounds, is a
+term too.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mpc_gantry.errors import NotCertifiableError
+from mpc_gantry.machine.parameters import Machine
+from mpc_gantry.models.disturbance import measured_residual_set, velocity_error_bound
+from mpc_gantry.models.force_budget import Envelope, ForceBudget, force_budget
+from mpc_gantry.models.lti import MM_S, UM
+
+from .problems import (
+    SPEED_CAP_MARGIN,
+    THETA_DOT_CAP,
+    ScenarioModels,
+    SetScenario,
+    delay_samples,
+)
+
+__all__ = [
+    "SPEED_ERROR_ROUNDING",
+    "apriori_envelope",
+    "encoder_error",
+    "head_force_prediction_error",
+    "scenario_budget",
+    "speed_errors",
+]
+
+
+def encoder_error(machine: Machine) -> float:
+    """Bound on the error of one encoder reading [m]: half the step plus the declared noise."""
+    return 0.5 * machine.control_params().encoder_m + machine.uncertainty.noise_bound_m
+
+
+def apriori_envelope(
+    scenario: SetScenario, sm: ScenarioModels, e_meas: float,
+    speed_errors: tuple[float, float, float] = (0.0, 0.0, 0.0), f_x_prediction_error: float = 0.0,
+) -> Envelope:
+    """The operating envelope the state constraints of the sets impose (sound a priori: a set
+    lies inside its constraints, so its extents never exceed these).
+
+    Parameters
+    ----------
+    scenario : SetScenario
+        Feed limits, contract and angle level.
+    sm : ScenarioModels
+        Models and segment grid.
+    e_meas : float
+        Encoder error bound [m] (the angle the sets hold is measured).
+    speed_errors : (float, float, float)
+        Bounds on the errors of the rebuilt head speed [m/s], beam speed [m/s] and beam rate
+        [rad/s]: the sets hold the rebuilt speeds, the budget needs the true ones.
+    f_x_prediction_error : float
+        Bound on the error of the head force predicted one sample ahead [N] (delay only).
+    """
+    st = scenario.sets
+    v_x, v_y = scenario.feed.v_max
+    g = sm.grid
+    ex, ey, eth = speed_errors
+    return Envelope(
+        x_abs=sm.x_abs,
+        half_segment=0.5 * (g.hi - g.lo) / g.count,
+        x_dot=v_x + SPEED_CAP_MARGIN + ex,
+        y_dot=v_y + SPEED_CAP_MARGIN + ey,
+        theta=st.theta_level + e_meas / sm.cp.L,
+        theta_dot=THETA_DOT_CAP * MM_S + eth,
+        d_theta_ddot=st.w_contract,
+        Ts=scenario.Ts,
+        x_dot_error=ex,
+        f_x_prediction_error=f_x_prediction_error,
+        source="the sets' state constraints",
+    )
+
+
+def speed_errors(sm: ScenarioModels, budget: ForceBudget, e_meas: float
+                 ) -> tuple[float, float, float]:
+    """Bounds on the errors of the speeds rebuilt from the encoders, for the W of ``budget``.
+
+    Parameters
+    ----------
+    sm : ScenarioModels
+        Models (every beam model may have rebuilt the speed).
+    budget : ForceBudget
+        The budget whose totals are the continuous disturbance box.
+    e_meas : float
+        Encoder error bound [m].
+
+    Returns
+    -------
+    (float, float, float)
+        Head speed [m/s], beam speed [m/s], beam rate [rad/s].
+    """
+    e = e_meas / UM
+    ex = velocity_error_bound(sm.bank.head, np.array([budget.head_box]), np.array([e]))[0]
+    e_pos = np.array([e, e / sm.cp.L])
+    ey = np.max([velocity_error_bound(b, np.array(budget.beam_box), e_pos) for b in sm.bank.beams],
+                axis=0)
+    return float(ex) * MM_S, float(ey[0]) * MM_S, float(ey[1]) * MM_S
+
+
+def head_force_prediction_error(sm: ScenarioModels, budget: ForceBudget, e_meas: float) -> float:
+    """Bound on ``bx |v_x(k+1) - v_hat_x(k+1|k)|`` [N]: with one sample of delay the beam's head
+    force is predicted from the head's measured state, and the prediction misses the head's
+    velocity residual, which the head W bounds (its velocity part is ``lift`` times the position
+    residual).
+
+    Parameters
+    ----------
+    sm : ScenarioModels
+        Models.
+    budget : ForceBudget
+        The budget whose head total is the head's disturbance box.
+    e_meas : float
+        Encoder error bound [m].
+    """
+    res = measured_residual_set(sm.bank.head, np.array([budget.head_box]), np.array([e_meas / UM]))
+    delta = float(np.max(res.W_b[res.W_A[:, 0] != 0] / np.abs(res.W_A[res.W_A[:, 0] != 0, 0])))
+    return sm.cp.bx * abs(float(res.lift_matrix[1, 0])) * delta * MM_S
+
+
+#: Relative step by which the speed-error iterate is rounded up, so that the fixed point below
+#: is reached in a few iterations (the budget grows with the speed errors, and they with it).
+SPEED_ERROR_ROUNDING = 1e-3
+
+
+def scenario_budget(scenario: SetScenario, machine: Machine, sm: ScenarioModels) -> ForceBudget:
+    """The force budget of a scenario over its a-priori envelope (docs/theory.md §5).
+
+    The true speeds the budget is bounded over are the sets' speed caps plus the error of the
+    rebuilt speeds, which depends on W and so on the budget: iterated until the errors the
+    budget implies are within those it assumed (``check_consistency`` checks it again).
+
+    Parameters
+    ----------
+    scenario : SetScenario
+        The scenario (envelope, safety factor).
+    machine : Machine
+        The machine with its declared uncertainty.
+    sm : ScenarioModels
+        Models and segment grid.
+
+    Raises
+    ------
+    NotCertifiableError
+        When the iteration does not settle (the speed errors grow without bound).
+    """
+    e_meas = encoder_error(machine)
+    errs = (0.0, 0.0, 0.0)
+    f_err = 0.0
+    delay = delay_samples(machine)
+    for _ in range(50):
+        env = apriori_envelope(scenario, sm, e_meas, errs, f_err)
+        budget = force_budget(sm.cp, machine.uncertainty, env, scenario.sets.safety_factor)
+        need = speed_errors(sm, budget, e_meas)
+        f_need = head_force_prediction_error(sm, budget, e_meas) if delay else 0.0
+        if all(n <= a for n, a in zip(need, errs, strict=True)) and f_need <= f_err:
+            return budget
+        f_err = max(f_err, f_need * (1.0 + SPEED_ERROR_ROUNDING))
+        up = [max(a, n * (1.0 + SPEED_ERROR_ROUNDING)) for n, a in zip(need, errs, strict=True)]
+        errs = (up[0], up[1], up[2])
+    raise NotCertifiableError("the errors of the speeds rebuilt from the encoders and the force "
+                              "budget do not settle to a fixed point")
