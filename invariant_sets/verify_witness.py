@@ -79,7 +79,8 @@ def _max_over_box(D: np.ndarray, a_max: np.ndarray) -> np.ndarray:
 def _gains(witness: Any, n_models: int, m: int, n: int, p: int
            ) -> list[tuple[np.ndarray, np.ndarray]]:
     """``[(K, K_a)]`` per model from one pair or a list of pairs."""
-    if isinstance(witness, tuple) and len(witness) == 2 and np.ndim(witness[0]) == 2:
+    # one pair (K, K_a) has an array first; a list of pairs has a pair first
+    if len(witness) == 2 and not isinstance(witness[0], (tuple, list)):
         pairs = [witness] * n_models
     else:
         pairs = list(witness)

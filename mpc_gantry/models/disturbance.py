@@ -319,7 +319,7 @@ def measured_residual_set(
     prevs = (model,) + tuple(m for m in previous if m is not model)
     kern_now = kernel(model, n_cells)
     parts = [(error_maps(model, pm), kernel(pm, n_cells)) for pm in prevs]
-    base = error_maps(model)
+    base = parts[0][0]  # prevs[0] is the model itself; the k+1 maps do not depend on the previous
 
     def support(Dp: np.ndarray, with_forces: bool = True) -> np.ndarray:
         D = np.zeros((Dp.shape[0], n))

@@ -63,8 +63,6 @@ __all__ = [
     "SwitchedBank",
     "head_state",
     "beam_state",
-    "head_residual",
-    "beam_residual",
 ]
 
 #: SI value of one scaled unit, per coordinate kind.
@@ -520,32 +518,3 @@ def beam_state(
     return np.array(
         [(y_d + d - y_N) / UM, theta / UM, y_dot_N / MM_S, theta_dot / MM_S, v_d / MM_S]
     )
-
-
-def head_residual(
-    model: AxisModel, xi: np.ndarray, u: np.ndarray, xi_next: np.ndarray
-) -> np.ndarray:
-    """One-step residual of the head plant part, scaled: ``xi+ - Ad xi - Bd u``.
-
-    ``xi = (x_m [m], x_dot_m [m/s])`` in SI; the result is in (um, mm/s).
-    """
-    s = model.plant_scale
-    a = np.asarray(xi, float) / s
-    b = np.asarray(xi_next, float) / s
-    r: np.ndarray = b - model.Ad @ a - model.Bd @ np.atleast_1d(u)
-    return r
-
-
-def beam_residual(
-    model: AxisModel, xi: np.ndarray, u: np.ndarray, f_x: float, xi_next: np.ndarray
-) -> np.ndarray:
-    """One-step residual of the beam plant part, scaled.
-
-    ``xi = (y_N [m], y_dot_N [m/s], theta [rad], theta_dot [rad/s])`` in SI; the result is in
-    (um, mm/s, urad, mrad/s).
-    """
-    s = model.plant_scale
-    a = np.asarray(xi, float) / s
-    b = np.asarray(xi_next, float) / s
-    r: np.ndarray = b - model.Ad @ a - model.Bd @ np.asarray(u, float) - model.Bd_known[:, 0] * f_x
-    return r

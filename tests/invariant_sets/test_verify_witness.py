@@ -73,6 +73,9 @@ def test_one_gain_per_model_is_checked_per_model(head, head_rpi):
     ok = verify_rci_witness(A, b, [sys, sys], [(K, K_a), (K, K_a)], C.A, C.b, S.A, S.b)
     bad = verify_rci_witness(A, b, [sys, sys], [(K, K_a), (0.2 * K, K_a)], C.A, C.b, S.A, S.b)
     assert ok.passed and not bad.passed and bad.worst_model == 1
+    # a tuple of pairs is per model too (not mistaken for one pair)
+    both = verify_rci_witness(A, b, [sys, sys], ((K, K_a), (0.2 * K, K_a)), C.A, C.b, S.A, S.b)
+    assert not both.passed and both.worst_model == 1
     with pytest.raises(ValueError, match="witness"):
         verify_rci_witness(A, b, [sys, sys], [(K, K_a)] * 3, C.A, C.b, S.A, S.b)
 
