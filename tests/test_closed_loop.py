@@ -81,16 +81,33 @@ def test_segments_switch_as_the_head_moves(cert):
         assert abs(seg[k] - grid.segment_of(xm[k])) <= 1
 
 
-def test_same_run_without_sets_is_reported(cert, cache):
+def test_with_the_paper_weights_only_the_sets_keep_the_error_within_the_bound(cert, cache):
+    # Y sec. V's lazy weights (Q = 1e5 1/m^2 on the whole current, R = 0.02 1/A^2): without the
+    # set constraints the errors grow past the certified bound; with them the bound holds.
+    sc = dataclasses.replace(
+        cert.scenario,
+        mpc=dataclasses.replace(cert.scenario.mpc, Q_x=1e5, Q_y=1e5, input_reference="zero"),
+    )
+    machine = load_machine(sc.machine)
+    traj = build_trajectory(sc)
+    runs = {}
+    for name in ("mpc", "mpc-nosets"):
+        ctrl = make_controller(name, sc, machine, cert.pair)
+        runs[name] = simulate(build_plant(sc, machine), ctrl, traj, machine).summary()
+    assert runs["mpc"]["max_contour_error_m"] <= cert.bound
+    assert runs["mpc-nosets"]["max_contour_error_m"] > cert.bound
+
+
+def test_the_shipped_weights_track_far_inside_the_bound_even_without_the_sets(cert, cache):
+    # with the feedforward target and Q = 1e9 1/m^2 the MPC tracks to a few um: the sets are
+    # then the guarantee, not what does the tracking (docs/mpc.md, "Input target and weights")
     sc = cert.scenario
+    assert sc.mpc.input_reference == "feedforward"
     machine = load_machine(sc.machine)
     ctrl = make_controller("mpc-nosets", sc, machine, cert.pair)
-    res = simulate(build_plant(sc, machine), ctrl, build_trajectory(sc), machine)
-    s_with, s_without = cert.result.summary(), res.summary()
-    # Without the set constraints the lazy paper weights (Q = 1e5, R = 0.02) let the errors grow:
-    # the sets are what keeps them within the certified bound.
-    assert s_without["max_contour_error_m"] > s_with["max_contour_error_m"]
-    assert s_without["max_contour_error_m"] > cert.bound
+    res = simulate(build_plant(sc, machine), ctrl, build_trajectory(sc), machine).summary()
+    assert res["max_contour_error_m"] < 0.1 * cert.bound
+    assert cert.result.summary()["max_contour_error_m"] < 0.1 * cert.bound
 
 
 def test_cached_bank_is_reused_and_refused_when_stale(cert, cache):

@@ -11,13 +11,20 @@ import pytest
 
 from mpc_gantry import cli
 from mpc_gantry.errors import NotCertifiableError
+from mpc_gantry.machine.plant import GantryPlant, PlantOptions
 from mpc_gantry.models.disturbance import measurement_extra
 from mpc_gantry.models.lti import UM, SegmentGrid, SwitchedBank
 from mpc_gantry.sets import compute_pair
 from mpc_gantry.workflows.certification import certify
 from mpc_gantry.workflows.margin import robustness_margin
-from mpc_gantry.workflows.runs import load_scenario_machine
+from mpc_gantry.workflows.runs import (
+    build_plant,
+    build_trajectory,
+    load_scenario_machine,
+    make_controller,
+)
 from mpc_gantry.workflows.scenario import load_scenario
+from mpc_gantry.workflows.simulation import simulate
 
 GOAL_BOX = """
 [uncertainty]
@@ -275,3 +282,46 @@ def test_a_re_hashed_bank_with_edited_facets_is_refused_on_load(circle_7seg, tmp
     _rehash(bank, head_file, widen)
     with pytest.raises(CacheError, match="re-checked from its arrays"):
         load_pair(bank, sc, m)
+
+
+def _fine_tool_accelerations(machine, Ts, q0, qd0, inputs, fine=10):
+    """Replay ``inputs`` (one row per sample, held) on the plant at ``Ts / fine`` and return the
+    tool point's largest |x_e''| and |y_e''| [m/s^2] by second differences, and the states."""
+    plant = GantryPlant(machine, Ts / fine, PlantOptions(quantise=False))
+    plant.reset(q0, qd0)
+    pts, qs = [plant.end_effector()], [plant.q.copy()]
+    for u in inputs:
+        for _ in range(fine):
+            plant.step(u)
+            pts.append(plant.end_effector())
+        qs.append(plant.q.copy())
+    p = np.asarray(pts)
+    acc = np.abs(p[2:] - 2 * p[1:-1] + p[:-2]) / (Ts / fine) ** 2
+    return acc.max(axis=0), np.asarray(qs)
+
+
+def test_the_bounds_hold_between_samples_with_the_intra_sample_term(circle_7seg, nominal_pair):
+    """The certified bounds include Ts^2/8 times a bound A on the error's acceleration (theory
+    §4.4). That A must bound the tool point's acceleration on the plant, between samples: on the
+    certified closed loop replayed at ten sub-samples, and at full drive current from rest,
+    where the drive's authority reaches more than 40 % of the bound (not vacuous)."""
+    sc, pair = nominal_pair
+    machine = load_scenario_machine(sc)
+    b = pair.bounds
+    Ts = sc.Ts
+    a_ref = sc.feed.a_max
+    acc_bound = np.array([8 * b.intra_x / Ts**2 - a_ref[0], 8 * b.intra_y / Ts**2 - a_ref[1]])
+    assert np.all(acc_bound > 0)
+    # the closed loop, replayed with the inputs that acted
+    traj = build_trajectory(sc)
+    res = simulate(build_plant(sc, machine), make_controller("mpc", sc, machine, pair), traj,
+                   machine)
+    acc, qs = _fine_tool_accelerations(machine, Ts, res.q[0], res.qd[0], res.u_applied)
+    np.testing.assert_allclose(qs[:, :2], res.q[: qs.shape[0], :2], atol=1e-9)  # same run
+    assert np.all(acc <= acc_bound), (acc, acc_bound)
+    # full current on every drive for 30 ms from rest: the drives' authority, near the bound
+    lim = machine.control_params()
+    u_full = np.tile([lim.ix_max, lim.iy_max, lim.iy_max], (30, 1))
+    acc_full, _ = _fine_tool_accelerations(machine, Ts, (0.0, 0.0, 0.0), None, u_full)
+    assert np.all(acc_full <= acc_bound), (acc_full, acc_bound)
+    assert acc_full[0] >= 0.4 * acc_bound[0] and acc_full[1] >= 0.4 * acc_bound[1]

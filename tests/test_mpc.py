@@ -572,3 +572,55 @@ def test_bad_input_raises_input_error(head):
         AxisMPC(head.model, (head.A, head.b), bad_C, head.U, MPCSettings(N=5))
     with pytest.raises(InputError, match="P"):
         AxisMPC(head.model, (head.A, head.b[:-1]), head.C, head.U, MPCSettings(N=5))
+
+
+@pytest.mark.parametrize("formulation", ["sparse", "condensed"])
+def test_an_input_target_moves_the_optimum_to_the_hand_computed_least_squares_one(
+    head, formulation
+):
+    """``u_target`` replaces ||u||_R by ||u - t||_R: the optimum of the unconstrained QP is then
+    the least-squares solution written out here from the model alone (states stacked by hand),
+    in both formulations; the target changes the cost only, so the applied input still passes
+    the exact step-1 check."""
+    N, Q, R = 6, 0.01, 0.5
+    tight = OSQPSettings(eps_abs=1e-8, eps_rel=1e-8, polishing=True, max_iter=50000)
+    mpc = head.mpc(N=N, Q=Q, R=R, constrain_sets=False, formulation=formulation, osqp=tight)
+    F, G, Ea, H = (head.mod[k] for k in ("F", "G", "E_a", "H"))
+    n, m = G.shape
+    rng = np.random.default_rng(61)
+    for _ in range(5):
+        z0 = head.sample(rng) * 0.05
+        a = head.a_preview(rng, N)
+        t = rng.uniform(-2.0, 2.0, size=(N, m))
+        # z_i = F^i z0 + sum_j F^(i-1-j) (G u_j + Ea a_j), i = 1..N, as rows of one least squares
+        rows, rhs = [], []
+        for i in range(1, N + 1):
+            Mi = np.zeros((n, N * m))
+            ci = np.linalg.matrix_power(F, i) @ z0
+            for j in range(i):
+                Fp = np.linalg.matrix_power(F, i - 1 - j)
+                Mi[:, j * m : (j + 1) * m] = Fp @ G
+                ci = ci + Fp @ Ea @ a[j]
+            rows.append(np.sqrt(Q) * H @ Mi)
+            rhs.append(-np.sqrt(Q) * H @ ci)
+        rows.append(np.sqrt(R) * np.eye(N * m))
+        rhs.append(np.sqrt(R) * t.reshape(-1))
+        u_ls = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)[0]
+        assert np.all(np.abs(u_ls) < 9.0)  # the input limits (10 A) stay inactive
+        mpc.reset()
+        r = mpc.step(z0, a, u_target=t)
+        np.testing.assert_allclose(r.u_solver, u_ls[:m], atol=1e-5)
+        np.testing.assert_allclose(r.u_plan.reshape(-1), u_ls, atol=1e-5)
+        mpc.reset()
+        r0 = mpc.step(z0, a)  # no target: a different optimum (the target is not ignored)
+        assert np.max(np.abs(r0.u_plan.reshape(-1) - u_ls)) > 1e-2
+
+
+def test_an_input_target_of_the_wrong_shape_is_refused_naming_it(head):
+    mpc = head.mpc(N=5)
+    z0 = np.zeros(head.n)
+    a = np.zeros((5, head.p))
+    with pytest.raises(InputError, match="u_target"):
+        mpc.step(z0, a, u_target=np.zeros((4, head.m)))
+    with pytest.raises(InputError, match="u_target"):
+        mpc.step(z0, a, u_target=np.full((5, head.m), np.nan))

@@ -42,6 +42,9 @@ class MPCWeights(Protocol):
         Position-error weights of the head and beam axes [1/m^2].
     R_x, R_y : float
         Input weights [1/A^2].
+    input_reference : str
+        "feedforward": ``R`` weighs the deviation from the nominal model's feedforward input
+        along the reference; "zero": the input itself, as Y(22) writes the cost.
     """
 
     @property
@@ -58,6 +61,9 @@ class MPCWeights(Protocol):
 
     @property
     def R_y(self) -> float: ...
+
+    @property
+    def input_reference(self) -> Any: ...
 
 
 def _mpc_models(axis_set: AxisSet, H: np.ndarray) -> list[PredictionModel]:
@@ -128,6 +134,11 @@ class BoundedErrorMPC:
         )
         self.N = N
         self.grid = pair.grid
+        # Feedforward targets of the cost (docs/mpc.md): the input that moves each axis's nominal
+        # measured-state model from one reference state to the next, by least squares.
+        self.feedforward = mpc_spec.input_reference == "feedforward"
+        self._pinv_x = np.linalg.pinv(h.problem.models[0].Bd)
+        self._pinv_y = [np.linalg.pinv(mod.Bd) for mod in b.problem.models]
         self.est_x = DeadbeatVelocity()
         self.est_y = DeadbeatVelocity()
         self._last: tuple[int, float, np.ndarray, float, int] | None = None
@@ -160,6 +171,29 @@ class BoundedErrorMPC:
         self._next_k = None
         self._pend_x, self._pend_y, self._f_pend = 0.0, np.zeros(2), 0.0
         self.K = K
+        # reference states in the measured-state coordinates (scaled), at rest after the end
+        ext = self.N + 2
+        p_ref = np.vstack([traj.p, np.repeat(traj.p[-1:], ext, axis=0)])
+        v_ref = np.vstack([traj.v, np.zeros((ext, 2))])
+        self._ref_x = np.column_stack([p_ref[:, 0] / UM, v_ref[:, 0] / MM_S])
+        zeros = np.zeros(p_ref.shape[0])
+        self._ref_y = np.column_stack([p_ref[:, 1] / UM, v_ref[:, 1] / MM_S, zeros, zeros])
+        mx = self.pair.head.problem.models[0]
+        step_x = self._ref_x[1:] - self._ref_x[:-1] @ mx.Ad.T
+        self._ff_x = step_x @ self._pinv_x.T
+
+    def _beam_target(self, k: int, seg: int, f_prev: np.ndarray) -> np.ndarray:
+        """Feedforward inputs of the beam over the horizon [A], shape (N, 2).
+
+        Plan entry i acts during step ``k + i + delay`` with the head force the beam model is
+        given for that step (``f_prev[i]``) [N].
+        """
+        j = k + self.delay
+        my = self.pair.beam.problem.models[seg]
+        ref = self._ref_y[j : j + self.N + 1]
+        step_y = ref[1:] - ref[:-1] @ my.Ad.T - np.outer(f_prev, my.Bd_known[:, 0])
+        out: np.ndarray = step_y @ self._pinv_y[seg].T
+        return out
 
     def _head_force_preview(self, ix: float, x_dot: float, xi_x: np.ndarray, rx: Any
                             ) -> tuple[float, np.ndarray]:
@@ -222,16 +256,18 @@ class BoundedErrorMPC:
         zx = head_state(xd, vx, fb.x_m, x_dot)
         if self.delay:
             zx = np.append(zx, self._pend_x)
-        rx = self.mpc_x.step(zx, self.a_x[k : k + N])
+        seg = self.grid.segment_of(fb.x_m)
+        tx = self._ff_x[k + self.delay : k + self.delay + N] if self.feedforward else None
+        rx = self.mpc_x.step(zx, self.a_x[k : k + N], u_target=tx)
         ix = float(rx.u[0])
         f0, f_prev = self._head_force_preview(ix, x_dot, xi_x, rx)
         a_prev_y = np.column_stack([self.a_y[k : k + N], f_prev])
-        seg = self.grid.segment_of(fb.x_m)
+        ty = self._beam_target(k, seg, f_prev) if self.feedforward else None
         zy = beam_state(yd, vy, fb.y_N, float(xi_y[1]) * MM_S, fb.theta, float(xi_y[3]) * MM_S,
                         cp.d)
         if self.delay:
             zy = np.concatenate([zy, self._pend_y, [self._f_pend]])
-        ry = self.mpc_y.step(zy, a_prev_y, segment=seg)
+        ry = self.mpc_y.step(zy, a_prev_y, segment=seg, u_target=ty)
         u = np.array([ix, float(ry.u[0]), float(ry.u[1])])
         events: list[str] = []
         for ax, r in (("x", rx), ("y", ry)):

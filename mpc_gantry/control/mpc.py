@@ -354,6 +354,8 @@ class AxisMPC:
         self._layout = qp.layout
         self._U_box = qp.box
         self._q, self._u0 = qp.q, qp.u0
+        # the sparse solvers (by runner) that hold a q other than the constant one
+        self._q_changed: set[int] = set()
         self._src_x, self._src_y = qp.src_x, qp.src_y
         # Views used every step (sparse form).
         self._EaT = [s.E_a.T.copy() for s in self._segs]
@@ -494,8 +496,9 @@ class AxisMPC:
         )
 
     def _vectors_condensed(
-        self, s: int, z0: FloatArray, a: FloatArray, u_prev: FloatArray
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        self, s: int, z0: FloatArray, a: FloatArray, u_prev: FloatArray,
+        tgt: FloatArray | None,
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:  # fmt: skip
         lay = self._layout
         seg = self._segs[s]
         assert self._qp.cond is not None
@@ -510,6 +513,8 @@ class AxisMPC:
             Yf = seg.Y_full
             hi[k_P : k_P + k_Y] = seg.Y_b - Yf[:, :n] @ z0 - Yf[:, n + self.m :] @ a[0]
         q = c.fx @ z0 + c.fa @ a.reshape(-1)
+        if tgt is not None:
+            q -= 2.0 * (tgt @ self.R).reshape(-1)
         if self.Rd is not None:
             q[self._u0] -= 2.0 * self.Rd @ u_prev
         return lo, hi, q
@@ -539,17 +544,40 @@ class AxisMPC:
         return lo, hi
 
     def _step_vectors(
-        self, s: int, z0: FloatArray, a: FloatArray, u_prev: FloatArray
-    ) -> tuple[FloatArray, FloatArray, FloatArray | None]:
+        self, s: int, z0: FloatArray, a: FloatArray, u_prev: FloatArray,
+        tgt: FloatArray | None = None,
+    ) -> tuple[FloatArray, FloatArray, FloatArray | None]:  # fmt: skip
         """Bounds and linear cost at this step (``q`` None: the constant one is unchanged)."""
         if self._condensed:
-            return self._vectors_condensed(s, z0, a, u_prev)
+            return self._vectors_condensed(s, z0, a, u_prev, tgt)
         lo, hi = self._vectors(s, z0, a)
-        q = None
+        key = s if self.settings.switching == "instances" else 0
+        if self.Rd is None and tgt is None:
+            # each solver keeps the last q it was given: restore the constant one after a target
+            restore = key in self._q_changed
+            self._q_changed.discard(key)
+            return lo, hi, (self._q if restore else None)
+        self._q_changed.add(key)
+        q = self._q.copy()
+        if tgt is not None:
+            nb, m = self._layout["nb"], self.m
+            lin = -2.0 * (tgt @ self.R)
+            for i in range(self.N):  # u_i sits at i * nb in the sparse variable vector
+                q[i * nb : i * nb + m] += lin[i]
         if self.Rd is not None:
-            q = self._q.copy()
-            q[self._u0] = -2.0 * self.Rd @ u_prev
+            q[self._u0] += -2.0 * self.Rd @ u_prev
         return lo, hi, q
+
+    def _check_target(self, u_target: ArrayLike | None) -> FloatArray | None:
+        if u_target is None:
+            return None
+        t = np.asarray(u_target, dtype=float)
+        if t.ndim == 1 and self.m == 1:
+            t = t.reshape(-1, 1)
+        if t.ndim != 2 or t.shape[0] < self.N or t.shape[1] != self.m or not np.isfinite(t).all():
+            shape = getattr(t, "shape", u_target)
+            raise InputError("u_target", shape, f"a finite array of shape (>= {self.N}, {self.m})")
+        return np.ascontiguousarray(t[: self.N])
 
     def _check_inputs(
         self, z0: ArrayLike, a_preview: ArrayLike, segment: int
@@ -573,8 +601,9 @@ class AxisMPC:
         return z, a[: self.N], int(segment)
 
     def qp_data(
-        self, z0: ArrayLike, a_preview: ArrayLike, segment: int = 0, u_prev: ArrayLike | None = None
-    ) -> QPData:
+        self, z0: ArrayLike, a_preview: ArrayLike, segment: int = 0,
+        u_prev: ArrayLike | None = None, u_target: ArrayLike | None = None,
+    ) -> QPData:  # fmt: skip
         """The exact QP the OSQP instance solves at this step, for use with other solvers.
 
         Parameters
@@ -587,10 +616,12 @@ class AxisMPC:
             Active model.
         u_prev : ndarray, shape (m,), optional
             Input applied at the previous step [A]; defaults to the last input returned.
+        u_target : ndarray, shape (N, m), optional
+            Input target of the cost (see :meth:`step`).
         """
         z, a, s = self._check_inputs(z0, a_preview, segment)
         up = self._u_prev if u_prev is None else np.asarray(u_prev, float).reshape(self.m)
-        lo, hi, q = self._step_vectors(s, z, a, up)
+        lo, hi, q = self._step_vectors(s, z, a, up, self._check_target(u_target))
         lo, hi = lo.copy(), hi.copy()
         q = self._q.copy() if q is None else q.copy()
         Pm, Am = self._qp.matrices(s)
@@ -659,6 +690,7 @@ class AxisMPC:
         a_preview: ArrayLike,
         segment: int = 0,
         u_prev: ArrayLike | None = None,
+        u_target: ArrayLike | None = None,
     ) -> MPCStepResult:
         """Compute the input for the current state.
 
@@ -673,12 +705,19 @@ class AxisMPC:
         u_prev : ndarray, shape (m,), optional
             Input applied at the previous step [A] (for the Rd term); defaults to the last input
             this controller returned.
+        u_target : ndarray, shape (N, m), optional
+            Inputs u_0..u_{N-1} that ``R`` pulls the plan towards [A] (the cost term becomes
+            ``||u_i - u_target,i||_R^2``); default zero, the input itself as in Y(22). A
+            feedforward here removes the offset that penalising the whole current leaves under
+            a sustained reference acceleration (docs/mpc.md). It changes the linear cost only,
+            never a constraint, so the step-1 guarantee is untouched.
 
         Returns
         -------
         MPCStepResult
         """
         z, a, s = self._check_inputs(z0, a_preview, segment)
+        tgt = self._check_target(u_target)
         st = self.settings
         m, n, N = self.m, self.n, self.N
         if u_prev is not None:
@@ -688,7 +727,7 @@ class AxisMPC:
         if st.switching == "update" and self._loaded != s:
             runner.update_mat(self._qp.Px[s], self._qp.Ax[s])
             self._loaded = s
-        lo, hi, q = self._step_vectors(s, z, a, self._u_prev)
+        lo, hi, q = self._step_vectors(s, z, a, self._u_prev, tgt)
         runner.update_vec(q, lo, hi)
         self._warm_start(runner, self._seg_prev is not None and self._seg_prev != s)
         status_val, status, iters, x_sol, y_sol, solve_time = runner.solve()

@@ -63,7 +63,8 @@ def _theta_meas_err(q: float, L: float) -> float:
 
 
 def allocate(
-    eps_x: float, eps_y: float, theta_level: float, d: float, L: float, q: float, x_abs_max: float
+    eps_x: float, eps_y: float, theta_level: float, d: float, L: float, q: float, x_abs_max: float,
+    intra_sample: tuple[float, float] = (0.0, 0.0),
 ) -> Allocation:
     """Set constraints for the requested tolerances.
 
@@ -81,6 +82,9 @@ def allocate(
         Encoder step [m].
     x_abs_max : float
         Largest ``|x_m|`` over the head operating range [m].
+    intra_sample : (float, float)
+        Room kept for the errors' excursion between samples [m] (head axis, beam axis), the
+        same terms :func:`certified_bounds` adds back.
 
     Returns
     -------
@@ -99,12 +103,14 @@ def allocate(
         "encoder x_m (q/2)": q / 2,
         "rotation d*theta": d * th,
         "kinematics |x_m| theta^2/2": x_abs_max * th**2 / 2,
+        "between samples Ts^2/8 max|e''|": float(intra_sample[0]),
     }
     terms_y = {
         "encoder y_N (q/2)": q / 2,
         "encoder theta x |x_m|": x_abs_max * _theta_meas_err(q, L),
         "kinematics d theta^2/2": d * th**2 / 2,
         "kinematics |x_m| theta^3/6": x_abs_max * th**3 / 6,
+        "between samples Ts^2/8 max|e''|": float(intra_sample[1]),
     }
     ex = eps_x - sum(terms_x.values())
     ey = eps_y - sum(terms_y.values())
@@ -138,6 +144,9 @@ class CertifiedBounds:
         ``ex + ey`` (Yuan's Lemma 1) [m].
     euclidean : float
         ``sqrt(ex^2 + ey^2)`` [m]: the distance to the reference point, hence to the path.
+    intra_x, intra_y : float
+        The intra-sample excursions included in ``ex`` and ``ey`` [m]: the bounds hold at every
+        instant, not only at the samples (docs/theory.md §4.4).
     """
 
     ex: float
@@ -145,6 +154,8 @@ class CertifiedBounds:
     theta: float
     lemma1: float
     euclidean: float
+    intra_x: float = 0.0
+    intra_y: float = 0.0
 
 
 def certified_bounds(
@@ -155,6 +166,7 @@ def certified_bounds(
     L: float,
     q: float,
     x_abs_max: float,
+    intra_sample: tuple[float, float] = (0.0, 0.0),
 ) -> CertifiedBounds:
     """Bounds on the true tool-point errors from the extents of the computed sets.
 
@@ -168,14 +180,21 @@ def certified_bounds(
         ``max |y^d + d - y_N - x theta|`` over the beam set and both range ends [m].
     d, L, q, x_abs_max : float
         As in :func:`allocate` [m].
+    intra_sample : (float, float)
+        How far the head-axis and beam-axis errors can move past their sampled values between
+        samples [m] (:func:`mpc_gantry.sets.envelope.intra_sample_excursion`); (0, 0) states
+        the bounds at the sampling instants only.
     """
     th = theta_set_max + _theta_meas_err(q, L)
-    ex = e_head_max + q / 2 + d * th + x_abs_max * th**2 / 2
+    ix, iy = (float(v) for v in intra_sample)
+    ex = e_head_max + q / 2 + d * th + x_abs_max * th**2 / 2 + ix
     ey = (
         ey_set_max
         + q / 2
         + x_abs_max * _theta_meas_err(q, L)
         + d * th**2 / 2
         + x_abs_max * th**3 / 6
+        + iy
     )
-    return CertifiedBounds(ex=ex, ey=ey, theta=th, lemma1=ex + ey, euclidean=math.hypot(ex, ey))
+    return CertifiedBounds(ex=ex, ey=ey, theta=th, lemma1=ex + ey, euclidean=math.hypot(ex, ey),
+                           intra_x=ix, intra_y=iy)

@@ -35,7 +35,7 @@ from mpc_gantry.models.budget import Allocation, CertifiedBounds, allocate, cert
 from mpc_gantry.models.force_budget import CHANNELS, Envelope, ForceBudget, force_budget
 from mpc_gantry.models.lti import MM_S, UM, SegmentGrid
 
-from .envelope import encoder_error, scenario_budget, speed_errors
+from .envelope import encoder_error, intra_sample_excursion, scenario_budget, speed_errors
 from .problems import (
     AxisProblem,
     ScenarioModels,
@@ -462,8 +462,11 @@ def compute_pair(
     e_meas = encoder_error(machine)
     # The budget's quantisation argument q/2 becomes the whole reading error q/2 + n_bar.
     q_eff = 2.0 * e_meas
-    alloc = allocate(ex, ey, st.theta_level, cp.d, cp.L, q_eff, sm.x_abs)
     budget = scenario_budget(scenario, machine, sm)
+    # the room the errors need between samples is kept out of the sets' constraints
+    a_ref = scenario.feed.a_max
+    intra = intra_sample_excursion(sm, budget, (float(a_ref[0]), float(a_ref[1])))
+    alloc = allocate(ex, ey, st.theta_level, cp.d, cp.L, q_eff, sm.x_abs, intra)
     say("head-axis set")
     delay = delay_samples(machine)
     head = compute_axis(head_problem_for(scenario, sm, alloc, budget, e_meas, delay),
@@ -519,6 +522,9 @@ def pair_evidence(machine: Machine, sm: ScenarioModels, budget: ForceBudget, hea
         L=cp.L,
         q=2.0 * encoder_error(machine),
         x_abs_max=sm.x_abs,
+        intra_sample=intra_sample_excursion(
+            sm, budget, (float(head.problem.info["a_max"]), float(beam.problem.info["a_max"]))
+        ),
     )
     return consistency, bounds
 

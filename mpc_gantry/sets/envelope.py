@@ -15,7 +15,7 @@ from mpc_gantry.errors import NotCertifiableError
 from mpc_gantry.machine.parameters import Machine
 from mpc_gantry.models.disturbance import measured_residual_set, velocity_error_bound
 from mpc_gantry.models.force_budget import Envelope, ForceBudget, force_budget
-from mpc_gantry.models.lti import MM_S, UM
+from mpc_gantry.models.lti import MM_S, UM, AxisModel
 
 from .problems import (
     SPEED_CAP_MARGIN,
@@ -23,6 +23,7 @@ from .problems import (
     ScenarioModels,
     SetScenario,
     delay_samples,
+    head_force_bound,
 )
 
 __all__ = [
@@ -30,6 +31,7 @@ __all__ = [
     "apriori_envelope",
     "encoder_error",
     "head_force_prediction_error",
+    "intra_sample_excursion",
     "scenario_budget",
     "speed_errors",
 ]
@@ -168,3 +170,67 @@ def scenario_budget(scenario: SetScenario, machine: Machine, sm: ScenarioModels)
         errs = (up[0], up[1], up[2])
     raise NotCertifiableError("the errors of the speeds rebuilt from the encoders and the force "
                               "budget do not settle to a fixed point")
+
+
+def _row_bound(model: AxisModel, row: int, xi_env: np.ndarray, u_max: np.ndarray,
+               f_max: float, w_box: np.ndarray) -> float:
+    """``max |xi_dot[row]|`` of the continuous model over the envelope (SI units)."""
+    # positions enter no acceleration row of these models (free masses, the stiffness acts on
+    # the angle): refuse rather than guess a bound on an absolute position
+    pos = np.isinf(xi_env)
+    if np.any(np.abs(model.Ac[row, pos]) > 0):
+        raise NotCertifiableError(f"{model.axis} model row {row} depends on an absolute position")
+    env = np.where(pos, 0.0, xi_env)
+    acc = (np.abs(model.Ac[row]) @ env + np.abs(model.Bc[row]) @ u_max
+           + np.abs(model.Bc_w[row]) @ w_box)
+    if model.Bc_known.size:
+        acc += float(np.abs(model.Bc_known[row]).sum()) * f_max
+    return float(acc)
+
+
+def intra_sample_excursion(
+    sm: ScenarioModels, budget: ForceBudget, a_ref: tuple[float, float]
+) -> tuple[float, float]:
+    """How far the tool-point errors can move past their sampled bounds between two samples [m].
+
+    Between samples k and k + 1 an error e(t) with ``|e''| <= A`` stays within its linear
+    interpolant plus ``A Ts^2 / 8``, and the interpolant within ``max(|e_k|, |e_k+1|)``; so the
+    certified bound at the samples plus ``A Ts^2 / 8`` holds at every instant (docs/theory.md
+    §4.4). ``A`` bounds the tool point's acceleration plus the reference's: the continuous
+    models' acceleration rows over the envelope, the input limits and the budget's disturbance
+    box (which bounds every difference between the plant and the model there), and the rotation
+    terms of the exact kinematics ``x_e = x_m cos(theta) + d sin(theta)``, ``y_e = y_N +
+    x_m sin(theta) - d cos(theta)`` differentiated twice.
+
+    Parameters
+    ----------
+    sm : ScenarioModels
+        Models (every beam model) and the head range.
+    budget : ForceBudget
+        The budget the sets' W comes from, with its envelope.
+    a_ref : (float, float)
+        Bounds on the reference accelerations of the head and beam axes [m/s^2].
+
+    Returns
+    -------
+    (float, float)
+        Excursions of the head-axis and beam-axis tool-point errors [m].
+    """
+    env, cp = budget.envelope, sm.cp
+    inf = np.inf
+    head = sm.bank.head
+    x_dd = _row_bound(head, 1, np.array([inf, env.x_dot]), np.array([cp.ix_max]), 0.0,
+                      np.array([budget.head_box]))
+    f_bar = head_force_bound(cp, env.x_dot)
+    xi_y = np.array([inf, env.y_dot, env.theta, env.theta_dot])
+    u_y = np.array([cp.iy_max, cp.iy_max])
+    w_y = np.array(budget.beam_box)
+    y_dd = max(_row_bound(m, 1, xi_y, u_y, f_bar, w_y) for m in sm.bank.beams)
+    th_dd = max(_row_bound(m, 3, xi_y, u_y, f_bar, w_y) for m in sm.bank.beams)
+    s_th, th_d, x_abs, d = np.sin(env.theta), env.theta_dot, env.x_abs, abs(cp.d)
+    acc_x = (a_ref[0] + x_dd + 2 * env.x_dot * th_d * s_th + x_abs * (th_dd * s_th + th_d**2)
+             + d * (th_dd + th_d**2 * s_th))
+    acc_y = (a_ref[1] + y_dd + x_dd * s_th + 2 * env.x_dot * th_d + x_abs * (th_dd + th_d**2 * s_th)
+             + d * (th_dd * s_th + th_d**2))
+    k = env.Ts**2 / 8.0
+    return float(k * acc_x), float(k * acc_y)

@@ -246,10 +246,12 @@ class Certification:
             "readings and the inputs it sent; the machine is at rest when the run starts",
             f"the input computed from sample k acts from sample k + {unc.delay.samples} (the "
             "declared computation delay, modelled exactly: pending inputs are states)",
+            "between samples the errors move by at most Ts^2/8 times their largest "
+            f"acceleration ({self.pair.bounds.intra_x * 1e6:.3g} um head axis, "
+            f"{self.pair.bounds.intra_y * 1e6:.3g} um beam axis; included in the bounds)",
         ]
         not_covered = [
             "forces or parameter errors beyond the declared uncertainty",
-            "errors between sampling instants beyond the sampled bound",
             "a computation delay other than the declared whole samples (0 or 1; a fraction is "
             "not modelled)",
         ]

@@ -152,6 +152,10 @@ class MPCSpec:
         Weights on the input currents [1/A^2].
     constrained : bool
         Constrain the first step to the invariant sets (False: the comparison MPC).
+    input_reference : str
+        What R penalises: "feedforward" (default) the deviation from the input that makes the
+        nominal model follow the reference exactly, or "zero" the current itself as in Y(22)
+        (docs/mpc.md: the absolute penalty leaves an offset under a sustained acceleration).
     """
 
     horizon: int = 10
@@ -160,6 +164,7 @@ class MPCSpec:
     Q_y: float = 1e5
     R_y: float = 0.02
     constrained: bool = True
+    input_reference: str = "feedforward"
 
 
 @dataclass(frozen=True)
@@ -496,6 +501,9 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         Q_y=mp.number("Q_y", m0.Q_y, lo=0.0, unit="1/m^2"),
         R_y=mp.number("R_y", m0.R_y, lo=0.0, lo_open=True, unit="1/A^2"),
         constrained=mp.boolean("constrained", m0.constrained),
+        input_reference=mp.string(
+            "input_reference", m0.input_reference, choices=("feedforward", "zero")
+        ),
     )
     mp.done()
 
