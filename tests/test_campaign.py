@@ -102,9 +102,19 @@ def test_mismatch_beyond_w_is_flagged_and_attributed(bank, tmp_path):
     assert "disturbance outside W" in html
 
 
-def test_input_delay_breaks_the_bound_and_the_logs_say_why(bank, tmp_path):
-    # one sample of input delay is outside what W budgets for: the loop loses the bound
+def test_an_undeclared_delay_is_flagged_and_a_long_one_breaks_the_bound_as_the_logs_say(
+    bank, tmp_path
+):
+    # one sample of delay the sets do not model: the feedforward MPC keeps the bound (it did
+    # not before it had the feedforward target), but W is left and the run is not certified
     var = Variation(input_delay_steps=(1, 1), paths=("scenario",))
+    one = run_campaign(SCEN, tmp_path / "one", CampaignSettings(runs=1, seed=1, variation=var),
+                       cache_dir=bank["cache"]).records[0]
+    assert one["outcome"] in ("held_uncovered", "broke_bound")
+    assert any("is not the declared delay" in x for x in one["reasons"]), one["reasons"]
+    assert one["causes"]["disturbance outside W"] is not None
+    # three samples: the loop loses the bound, and W was left before it did
+    var = Variation(input_delay_steps=(3, 3), paths=("scenario",))
     res = run_campaign(SCEN, tmp_path, CampaignSettings(runs=1, seed=1, variation=var),
                        cache_dir=bank["cache"], report=write_campaign_report)
     r = res.records[0]

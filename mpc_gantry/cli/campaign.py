@@ -12,10 +12,12 @@ from pathlib import Path
 from typing import Any
 
 from mpc_gantry.cli.exit_codes import EXIT_FAIL, EXIT_OK
+from mpc_gantry.errors import InputError
 from mpc_gantry.reports.campaign import write_campaign_report
 from mpc_gantry.workflows.campaign import (
     BACKENDS,
     DEFAULT_VARIATION,
+    RANGES_VARIATION,
     CampaignSettings,
     Variation,
     run_campaign,
@@ -29,7 +31,8 @@ _GROUPS = ("mass", "friction", "stiffness", "force_constant")
 
 
 def _variation(args: argparse.Namespace) -> Variation:
-    """The default variation with what the options change."""
+    """The default variation (plants inside the declared uncertainty, ``--scale`` times it),
+    or, when any own range is given, a stress campaign of those ranges."""
     kw: dict[str, Any] = {}
     for name in _GROUPS:
         v = getattr(args, name)
@@ -39,16 +42,22 @@ def _variation(args: argparse.Namespace) -> Variation:
         kw["noise_std_m"] = tuple(args.noise)
     if args.delay is not None:
         kw["input_delay_steps"] = tuple(args.delay)
-    if args.paths is not None:
-        kw["paths"] = tuple(args.paths.split(","))
-    if args.feed is not None:
-        kw["feed_fraction"] = tuple(args.feed)
     if args.nominal:
         # the nominal plant: no mismatch, and no noise or delay unless asked for explicitly
         kw.update(mass=0.0, friction=0.0, stiffness=0.0, force_constant=0.0)
         kw.setdefault("noise_std_m", (0.0, 0.0))
         kw.setdefault("input_delay_steps", (0, 0))
-    return dataclasses.replace(DEFAULT_VARIATION, **kw) if kw else DEFAULT_VARIATION
+    base = RANGES_VARIATION if kw else DEFAULT_VARIATION
+    if kw and args.scale is not None:
+        raise InputError("--scale", args.scale, "only without own ranges (--mass, --noise, "
+                         "--delay, --nominal, ...): it scales the declared uncertainty")
+    if args.scale is not None:
+        kw["scale"] = args.scale
+    if args.paths is not None:
+        kw["paths"] = tuple(args.paths.split(","))
+    if args.feed is not None:
+        kw["feed_fraction"] = tuple(args.feed)
+    return dataclasses.replace(base, **kw) if kw else base
 
 
 def _cmd_campaign(args: argparse.Namespace) -> int:
@@ -86,7 +95,8 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     """
     p = subparsers.add_parser(
         "campaign", help="Monte-Carlo robustness campaign of a scenario",
-        description="Many closed-loop runs with sampled plant mismatch, noise, delay and paths; "
+        description="Many closed-loop runs; by default every plant is drawn inside the declared "
+        "uncertainty (parameters, detents, bounded noise, delay) on every path kind; "
         "writes OUT/summary.json, OUT/report.html and one JSON per run (resumable). Exit 0 when "
         "no counted run broke the certified bound and none failed, 1 otherwise, 2 on bad input.",
     )
@@ -99,9 +109,13 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument("--dask-address", default=None, help="scheduler of an existing Dask cluster")
     p.add_argument("--out", default=None, help="campaign directory (default campaign-NAME)")
     p.add_argument("--cache", default=None, help="set-bank cache directory")
+    p.add_argument("--scale", type=float, default=None, metavar="LAMBDA",
+                   help="draw the plants from LAMBDA times the declared uncertainty (default 1; "
+                   "above 1 the runs leave the certified box and are flagged)")
     for name in _GROUPS:
         p.add_argument(f"--{name.replace('_', '-')}", dest=name, type=float, default=None,
-                       help=f"relative half-range of the {name.replace('_', ' ')} parameters")
+                       help=f"own relative half-range of the {name.replace('_', ' ')} "
+                       "parameters (a stress campaign beyond the declaration)")
     p.add_argument("--nominal", action="store_true",
                    help="nominal plant: no parameter mismatch (and no noise/delay unless given)")
     p.add_argument("--noise", type=float, nargs=2, metavar=("LO", "HI"), default=None,

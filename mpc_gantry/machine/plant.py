@@ -126,7 +126,11 @@ class PlantOptions:
         Round encoder readings to the nearest multiple of the encoder resolution.
     noise_std_m : float
         Standard deviation of white Gaussian noise added to each encoder reading before
-        quantisation [m].
+        quantisation [m] (unbounded: a certificate covers it only where the readings stay
+        within the declared bound).
+    noise_bound_m : float
+        Half-width of white noise drawn uniformly from ``[-b, b]`` and added to each reading
+        before quantisation [m]: bounded noise, the kind a declared noise bound describes.
     input_delay_steps : int
         The input given at step k is applied during sample k + input_delay_steps (zero input
         before that).
@@ -151,6 +155,7 @@ class PlantOptions:
     coulomb: bool = True
     coulomb_v_scale_mps: float = 3e-3
     drive_forces: tuple[DriveForce, ...] = ()
+    noise_bound_m: float = 0.0
 
     def __post_init__(self) -> None:
         # Counts are stored as int (an integral float such as 4.0 from a file is one).
@@ -161,6 +166,7 @@ class PlantOptions:
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"options.{name}", getattr(self, name), "True or False")
         check_number("options.noise_std_m", self.noise_std_m, unit="m", low=0.0)
+        check_number("options.noise_bound_m", self.noise_bound_m, unit="m", low=0.0, high=1e-3)
         d = check_int("options.input_delay_steps", self.input_delay_steps, low=0, high=1000)
         object.__setattr__(self, "input_delay_steps", d)
         if self.seed is not None:
@@ -542,6 +548,10 @@ class GantryPlant:
         read: tuple[float, ...] = true
         if self.options.noise_std_m > 0:
             noise = self._rng.normal(0.0, self.options.noise_std_m, 3)
+            read = tuple(v + float(n) for v, n in zip(read, noise, strict=True))
+        if self.options.noise_bound_m > 0:
+            b = self.options.noise_bound_m
+            noise = self._rng.uniform(-b, b, 3)
             read = tuple(v + float(n) for v, n in zip(read, noise, strict=True))
         if self.options.quantise:
             e = self.cp.encoder_m

@@ -28,6 +28,7 @@ search of docs/theory.md §10); the delay is structural and is not scaled.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -234,6 +235,74 @@ class Uncertainty:
         dict of str to (float, float)
         """
         return {k: r.bounds(float(nominal[k])) for k, r in self.parameters.items()}
+
+    def violations(self, plant: dict[str, float], nominal: dict[str, float],
+                   rel_tol: float = 1e-9) -> list[str]:
+        """What of a plant's lumped parameters lies outside the declared box.
+
+        A declared parameter must lie in its range; an undeclared one is taken as exact and
+        must equal the nominal value (both to ``rel_tol``, for the rounding of a derivation).
+
+        Parameters
+        ----------
+        plant, nominal : dict of str to float
+            Lumped values (``dataclasses.asdict(ControlParams)``) of the plant and of the
+            machine the sets were computed for.
+        rel_tol : float
+            Relative slack for rounding (dimensionless).
+
+        Returns
+        -------
+        list of str
+            One message per parameter outside, naming it, its value and the allowed range.
+        """
+        out = []
+        box = self.box(nominal)
+        for k in UNCERTAIN_PARAMETERS:
+            if k not in plant or k not in nominal:
+                continue
+            v, v0 = float(plant[k]), float(nominal[k])
+            lo, hi = box.get(k, (v0, v0))
+            slack = rel_tol * max(abs(v0), abs(lo), abs(hi), 1e-300)
+            if not lo - slack <= v <= hi + slack:
+                what = "declared range" if k in box else "exact (undeclared) value"
+                out.append(f"{k} = {v:.6g} {UNCERTAIN_PARAMETERS[k]} outside its {what} "
+                           f"[{lo:.6g}, {hi:.6g}]")
+        return out
+
+    def force_violations(self, drive_forces: Any) -> list[str]:
+        """What of a plant's drive forces the declaration does not cover.
+
+        A periodic force (``pitch > 0``) needs a declared detent on its drive with the same pitch
+        and at least its amplitude; a constant force needs declared named forces on its drive
+        whose amplitudes add up to at least its magnitude.
+
+        Parameters
+        ----------
+        drive_forces : iterable
+            Objects with ``drive``, ``amplitude`` [N] and ``pitch`` [m]
+            (:class:`mpc_gantry.machine.plant.DriveForce`).
+
+        Returns
+        -------
+        list of str
+            One message per uncovered force.
+        """
+        out = []
+        for f in drive_forces:
+            amp = abs(float(f.amplitude))
+            if f.pitch > 0:
+                cover = max((d.amplitude for d in self.detents
+                             if d.drive == f.drive and math.isclose(d.pitch, f.pitch)),
+                            default=0.0)
+                kind = f"detent of pitch {f.pitch:g} m"
+            else:
+                cover = sum(x.amplitude for x in self.forces if x.drive == f.drive)
+                kind = "constant force"
+            if amp > cover * (1 + 1e-12):
+                out.append(f"{kind} of {amp:.4g} N on drive {f.drive} above the declared "
+                           f"{cover:.4g} N")
+        return out
 
     def check_physical(self, nominal: dict[str, float], source: str | None = None) -> None:
         """Refuse a range that leaves a physical parameter at or below zero.

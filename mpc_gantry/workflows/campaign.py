@@ -51,10 +51,16 @@ import numpy as np
 from mpc_gantry.errors import InputError
 from mpc_gantry.fileio import jsonable, write_json_atomic
 from mpc_gantry.machine.parameters import Machine, load_machine
+from mpc_gantry.validation import check_number
 from mpc_gantry.workflows.campaign_paths import PATH_KINDS, sample_path_params
 from mpc_gantry.workflows.campaign_run import Fault, RunSpec, remember_pair, run_one
 from mpc_gantry.workflows.campaign_summary import CAMPAIGN_SCHEMA_VERSION, summarise
 from mpc_gantry.workflows.certification import contour_bound_for_path
+from mpc_gantry.workflows.declared_draws import (
+    declared_factors,
+    declared_forces,
+    forces_to_data,
+)
 from mpc_gantry.workflows.runs import build_path, load_scenario_machine
 from mpc_gantry.workflows.scenario import Scenario, load_scenario
 
@@ -65,6 +71,7 @@ __all__ = [
     "BACKENDS",
     "DEFAULT_VARIATION",
     "PARAM_GROUPS",
+    "RANGES_VARIATION",
     "CampaignResult",
     "CampaignSettings",
     "Fault",
@@ -114,6 +121,17 @@ class Variation:
 
     Parameters
     ----------
+    mode : "declared" or "ranges"
+        "declared" (the default campaign): every plant is drawn inside the machine's declared
+        uncertainty scaled by ``scale`` (parameters in the box, detents and named forces within
+        their amplitudes, bounded noise within the noise bound, the declared delay;
+        :mod:`~mpc_gantry.workflows.declared_draws`); the group ranges, ``noise_std_m`` and
+        ``input_delay_steps`` must then be left at zero. "ranges": the campaign's own ranges
+        below, for stress tests beyond the declaration (its runs are judged against the
+        declaration all the same, so a plant outside it is flagged).
+    scale : float
+        Scale of the declared uncertainty the "declared" mode draws from (``lambda``, >= 0;
+        above 1 the draws leave the certified box and are flagged).
     mass, friction, stiffness, force_constant : float
         Relative half-ranges: each parameter of the group is multiplied by an independent factor
         drawn uniformly from ``[1 - r, 1 + r]`` (dimensionless, ``0 <= r < 1``).
@@ -131,6 +149,8 @@ class Variation:
         per-axis ``v_max`` when the scenario has none); in ``(0, 1]`` so that the feed limits hold.
     """
 
+    mode: str = "ranges"
+    scale: float = 1.0
     mass: float = 0.0
     friction: float = 0.0
     stiffness: float = 0.0
@@ -142,6 +162,16 @@ class Variation:
     feed_fraction: tuple[float, float] = (1.0, 1.0)
 
     def __post_init__(self) -> None:
+        if self.mode not in ("declared", "ranges"):
+            raise InputError("variation.mode", self.mode, '"declared" or "ranges"')
+        check_number("variation.scale", self.scale, low=0.0, high=1e3)
+        if self.mode == "declared":
+            own = {g: getattr(self, g) for g in ("mass", "friction", "stiffness",
+                                                 "force_constant") if getattr(self, g)}
+            if own or tuple(self.noise_std_m) != (0.0, 0.0) or tuple(
+                    self.input_delay_steps) != (0, 0):
+                raise InputError("variation.mode", "declared with own ranges",
+                                 'mode="ranges" for own ranges, or no ranges with "declared"')
         for name in ("mass", "friction", "stiffness", "force_constant"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (0.0 <= v < 1.0):
@@ -168,9 +198,16 @@ class Variation:
         object.__setattr__(self, "feed_fraction", f)
 
 
-#: A modest default: +-10 % masses and friction, +-5 % force constants, a little noise.
+#: The default campaign: plants drawn inside the declared uncertainty, every path kind.
 DEFAULT_VARIATION = Variation(
-    mass=0.1, friction=0.1, stiffness=0.1, force_constant=0.05,
+    mode="declared", paths=("scenario", "circle", "rounded_rect", "figure_eight", "random"),
+    feed_fraction=(0.5, 1.0),
+)
+
+#: A stress campaign of its own ranges (beyond a declaration; such runs are flagged when they
+#: leave the declared box): +-10 % masses and friction, +-5 % force constants, a little noise.
+RANGES_VARIATION = Variation(
+    mode="ranges", mass=0.1, friction=0.1, stiffness=0.1, force_constant=0.05,
     noise_std_m=(0.0, 2e-7), input_delay_steps=(0, 0),
     paths=("scenario", "circle", "rounded_rect", "figure_eight", "random"),
     feed_fraction=(0.5, 1.0),
@@ -283,15 +320,25 @@ def sample_runs(scenario: Scenario, machine: Machine, settings: CampaignSettings
     children = np.random.SeedSequence(settings.seed).spawn(settings.runs)
     quant = scenario.plant.quantise if var.quantise is None else var.quantise
     specs = []
+    declared = machine.uncertainty.scaled(var.scale)
     for i, child in enumerate(children):
         rng = np.random.default_rng(child)
-        factors = {}
-        for g in ("mass", "friction", "stiffness", "force_constant"):
-            r = getattr(var, g)
-            for name in groups[g]:
-                factors[name] = float(rng.uniform(1.0 - r, 1.0 + r)) if r > 0 else 1.0
-        noise = float(rng.uniform(*var.noise_std_m))
-        delay = int(rng.integers(var.input_delay_steps[0], var.input_delay_steps[1] + 1))
+        factors: dict[str, float] = {}
+        forces: tuple[dict[str, Any], ...] = ()
+        noise_bound = 0.0
+        if var.mode == "declared":
+            factors = declared_factors(machine, declared, rng)
+            forces = tuple(forces_to_data(declared_forces(declared, rng)))
+            noise_bound = declared.noise_bound_m
+            noise = 0.0
+            delay = int(declared.delay.samples)
+        else:
+            for g in ("mass", "friction", "stiffness", "force_constant"):
+                r = getattr(var, g)
+                for name in groups[g]:
+                    factors[name] = float(rng.uniform(1.0 - r, 1.0 + r)) if r > 0 else 1.0
+            noise = float(rng.uniform(*var.noise_std_m))
+            delay = int(rng.integers(var.input_delay_steps[0], var.input_delay_steps[1] + 1))
         kind = var.paths[int(rng.integers(len(var.paths)))]
         params = sample_path_params(kind, rng, env)
         feed = float(rng.uniform(*var.feed_fraction) * env["v_path_mps"])
@@ -299,7 +346,8 @@ def sample_runs(scenario: Scenario, machine: Machine, settings: CampaignSettings
         specs.append(RunSpec(index=i, seed=seed, factors=factors, noise_std_m=noise,
                              quantise=quant, input_delay_steps=delay, path_kind=kind,
                              path_params=params, feed_mps=feed,
-                             fault=settings.faults.get(i, Fault())))
+                             fault=settings.faults.get(i, Fault()), noise_bound_m=noise_bound,
+                             drive_forces=forces))
     return specs
 
 

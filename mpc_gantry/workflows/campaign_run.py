@@ -37,6 +37,7 @@ import numpy as np
 from mpc_gantry.errors import CacheError, InputError
 from mpc_gantry.fileio import jsonable
 from mpc_gantry.machine.parameters import Machine
+from mpc_gantry.machine.plant import DriveForce
 from mpc_gantry.motion.paths import ToolPath
 from mpc_gantry.workflows.campaign_paths import build_run_path
 from mpc_gantry.workflows.certification import contour_bound_for_path, judge
@@ -118,6 +119,11 @@ class RunSpec:
     feed_mps : float
         Path feed ``v_path`` [m/s].
     fault : Fault
+    noise_bound_m : float
+        Half-width of the run's uniform (bounded) encoder noise [m].
+    drive_forces : tuple of dict
+        The run's detents and constant drive forces (fields of
+        :class:`~mpc_gantry.machine.plant.DriveForce`).
     """
 
     index: int
@@ -130,6 +136,8 @@ class RunSpec:
     path_params: dict[str, Any]
     feed_mps: float
     fault: Fault = field(default_factory=Fault)
+    noise_bound_m: float = 0.0
+    drive_forces: tuple[dict[str, Any], ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data (JSON)."""
@@ -426,9 +434,12 @@ def _run_one(spec: RunSpec, scenario: Scenario, bank_dir: str,
     limits = dataclasses.replace(build_limits(scenario),
                                  v_path=min(spec.feed_mps, env["v_path_mps"]))
     traj = build_trajectory(scenario, path, limits)
-    plant = build_plant(scenario, perturbed_machine(machine, spec.factors),
+    plant_machine = perturbed_machine(machine, spec.factors)
+    plant = build_plant(scenario, plant_machine, draw=False,
                         quantise=spec.quantise, noise_std_m=spec.noise_std_m,
-                        input_delay_steps=spec.input_delay_steps, seed=spec.seed)
+                        input_delay_steps=spec.input_delay_steps, seed=spec.seed,
+                        noise_bound_m=spec.noise_bound_m,
+                        drive_forces=tuple(DriveForce(**d) for d in spec.drive_forces))
     f = spec.fault
     inject = {k: ("nan" if i % 2 == 0 else "range")
               for i, k in enumerate(f.bad_measurement_steps)}
@@ -445,7 +456,8 @@ def _run_one(spec: RunSpec, scenario: Scenario, bank_dir: str,
     # judged like a certificate: the readings against the declared bound, the run's delay
     # against the declared one (a run outside the declared machine is flagged, not passed)
     verdict, reasons = judge(pair, res, scenario, bound, machine,
-                             plant_delay=spec.input_delay_steps)
+                             plant_delay=spec.input_delay_steps, plant_machine=plant_machine,
+                             plant_options=plant.options)
     out: dict[str, Any] = {"bound_m": bound, "path_length_m": path.length}
     out.update(_evaluate(res, guard, bound, outside, verdict))
     out["reasons"] = reasons

@@ -24,6 +24,7 @@ import numpy as np
 from mpc_gantry import __version__
 from mpc_gantry.errors import InputError, NotCertifiableError
 from mpc_gantry.machine.parameters import Machine
+from mpc_gantry.machine.plant import PlantOptions
 from mpc_gantry.models.budget import CertifiedBounds
 from mpc_gantry.motion.paths import ToolPath
 from mpc_gantry.motion.reference import Trajectory
@@ -264,6 +265,7 @@ class Certification:
 def judge(
     pair: SetPair, res: SimulationResult, scenario: Scenario, bound: float,
     machine: Machine | None = None, plant_delay: int | None = None,
+    plant_machine: Machine | None = None, plant_options: PlantOptions | None = None,
 ) -> tuple[str, list[str]]:
     """PASS/FAIL and the reasons (every failed link is listed; PASS lists what was checked).
 
@@ -282,6 +284,12 @@ def judge(
         against the declared error bound, and its delay against the declared one.
     plant_delay : int, optional
         The input delay of the plant the run simulated [samples]; the scenario's by default.
+    plant_machine : Machine, optional
+        The machine the plant simulated (a campaign's drawn plant): its parameters must lie in
+        the declared box of ``machine``, or the run is a FAIL with the parameter named.
+    plant_options : PlantOptions, optional
+        The plant's options: its drive forces must be covered by the declared detents and named
+        forces (the readings are judged sample by sample in any case).
 
     Returns
     -------
@@ -337,7 +345,25 @@ def judge(
         _judge_declarations(machine, res, check)
         _judge_delay(machine, pair, scenario.plant.input_delay_steps
                      if plant_delay is None else plant_delay, check)
+        _judge_plant(machine, plant_machine, plant_options, check)
     return ("PASS" if not fails else "FAIL"), (fails if fails else ok)
+
+
+def _judge_plant(machine: Machine, plant_machine: Machine | None,
+                 plant_options: PlantOptions | None,
+                 check: Callable[[bool, str, str], None]) -> None:
+    """The simulated plant against the declared box: a plant outside it is never a PASS."""
+    unc = machine.uncertainty
+    if plant_machine is not None:
+        bad = unc.violations(dataclasses.asdict(plant_machine.control_params()),
+                             dataclasses.asdict(machine.control_params()))
+        check(not bad, "the plant's parameters lie in the declared box",
+              "the plant lies outside the declared box: " + "; ".join(bad[:4])
+              + (f" (and {len(bad) - 4} more)" if len(bad) > 4 else ""))
+    if plant_options is not None and plant_options.drive_forces:
+        bad = unc.force_violations(plant_options.drive_forces)
+        check(not bad, "the plant's drive forces are covered by the declared ones",
+              "the plant's drive forces exceed the declared ones: " + "; ".join(bad[:4]))
 
 
 def _judge_declarations(machine: Machine, res: SimulationResult,
@@ -437,10 +463,11 @@ def certify(
     bound, kind = contour_bound_for_path(pair.bounds, traj.path)
     t0 = time.perf_counter()
     ctrl = make_controller("mpc", sc, machine, pair)
-    res = simulate(build_plant(sc, machine), ctrl, traj, machine,
-                   progress=_stage_progress(say, "closed loop"))
+    plant = build_plant(sc, machine)
+    res = simulate(plant, ctrl, traj, machine, progress=_stage_progress(say, "closed loop"))
     timings["closed_loop"] = time.perf_counter() - t0
-    verdict, reasons = judge(pair, res, sc, bound, machine)
+    verdict, reasons = judge(pair, res, sc, bound, machine, plant_machine=plant.machine,
+                             plant_options=plant.options)
     comparison = {"mpc": res.summary()}
     runs: dict[str, SimulationResult] = {"mpc": res}
     if compare:

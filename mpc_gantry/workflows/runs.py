@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from mpc_gantry.errors import InputError
 from mpc_gantry.machine.parameters import Machine, load_machine
 from mpc_gantry.machine.plant import GantryPlant
@@ -17,6 +19,7 @@ from mpc_gantry.motion import paths
 from mpc_gantry.motion.limits import FeedLimits
 from mpc_gantry.motion.paths import ToolPath
 from mpc_gantry.motion.reference import Trajectory, time_parameterise
+from mpc_gantry.workflows.declared_draws import declared_factors, declared_forces, with_factors
 from mpc_gantry.workflows.scenario import Scenario
 
 if TYPE_CHECKING:
@@ -158,7 +161,8 @@ def build_trajectory(
     return traj
 
 
-def build_plant(scenario: Scenario, machine: Machine, **overrides: Any) -> GantryPlant:
+def build_plant(scenario: Scenario, machine: Machine, draw: bool = True,
+                **overrides: Any) -> GantryPlant:
     """The high-fidelity plant of ``machine`` with the scenario's plant options.
 
     Parameters
@@ -167,6 +171,10 @@ def build_plant(scenario: Scenario, machine: Machine, **overrides: Any) -> Gantr
         Sampling period ``Ts`` [s] and plant options (``[plant]`` of the scenario file).
     machine : Machine
         The machine simulated (a campaign passes a perturbed copy of the scenario's machine).
+    draw : bool
+        With ``[plant] mismatch = "drawn"``, draw the plant inside ``machine``'s declared
+        uncertainty (seeded by the scenario's plant seed, so every controller of a comparison
+        gets the same plant); False simulates ``machine`` as given (a campaign draws its own).
     **overrides
         Fields of :class:`~mpc_gantry.machine.plant.PlantOptions` that replace the scenario's
         (e.g. ``noise_std_m`` [m], ``input_delay_steps``, ``seed``); see
@@ -176,6 +184,11 @@ def build_plant(scenario: Scenario, machine: Machine, **overrides: Any) -> Gantr
     -------
     GantryPlant
     """
+    if draw and scenario.plant.mismatch == "drawn":
+        rng = np.random.default_rng(np.random.SeedSequence([scenario.plant.seed, 0x6D69]))
+        unc = machine.uncertainty
+        overrides.setdefault("drive_forces", declared_forces(unc, rng))
+        machine = with_factors(machine, declared_factors(machine, unc, rng))
     return GantryPlant(machine, scenario.Ts, scenario.plant.to_options(**overrides))
 
 

@@ -178,13 +178,19 @@ class PlantSpec:
     quantise : bool
         Round encoder readings to the encoder resolution.
     noise_std_m : float
-        Encoder noise standard deviation [m].
+        Encoder noise standard deviation [m] (Gaussian, unbounded).
     input_delay_steps : int
         Input delay [samples].
     substeps : int or None
         RK4 steps per sample; None lets the plant choose.
     seed : int
         Seed of the encoder noise.
+    noise_bound_m : float
+        Half-width of uniform (bounded) encoder noise [m].
+    mismatch : str
+        "none": the plant is the declared machine's nominal model; "drawn": a plant drawn
+        inside the declared uncertainty with ``seed`` (parameters in the box, detents and named
+        forces within their amplitudes), the same for every controller of a comparison.
     """
 
     saturate: bool = True
@@ -193,6 +199,8 @@ class PlantSpec:
     input_delay_steps: int = 0
     substeps: int | None = None
     seed: int = 0
+    noise_bound_m: float = 0.0
+    mismatch: str = "none"
 
     def to_options(self, **overrides: Any) -> PlantOptions:
         """The :class:`~mpc_gantry.machine.plant.PlantOptions` this spec describes.
@@ -213,7 +221,8 @@ class PlantSpec:
         TypeError
             An override that is not a field of ``PlantOptions``.
         """
-        return PlantOptions(**{**asdict(self), **overrides})
+        fields = {k: v for k, v in asdict(self).items() if k != "mismatch"}
+        return PlantOptions(**{**fields, **overrides})
 
 
 @dataclass(frozen=True)
@@ -525,6 +534,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         input_delay_steps=pl.integer("input_delay_steps", p0.input_delay_steps, lo=0, hi=100),
         substeps=sub,
         seed=pl.integer("seed", p0.seed, lo=0, hi=2**63 - 1),
+        noise_bound_m=pl.number("noise_bound_m", p0.noise_bound_m, lo=0.0, hi=1e-3, unit="m"),
+        mismatch=pl.string("mismatch", p0.mismatch, choices=("none", "drawn")),
     )
     pl.done()
     top.done()
