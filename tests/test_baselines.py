@@ -16,6 +16,7 @@ The figures are printed (``pytest -s``) and recorded in ``docs/baselines.md``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -50,6 +51,10 @@ def _run(scenario: str, name: str, padded: bool = True):
     key = (scenario, name, padded)
     if key not in _RUNS:
         sc = load_scenario(scenario)
+        # the baselines' own tuning is checked on the nominal, undelayed, noise-free plant (the
+        # shipped circle declares a delay and a drawn plant, which the certification uses)
+        sc = dataclasses.replace(sc, plant=dataclasses.replace(
+            sc.plant, input_delay_steps=0, noise_bound_m=0.0, mismatch="none"))
         m = load_machine(sc.machine)
         traj = _padded(sc) if padded else build_trajectory(sc)
         ctrl = B.make(name, sc, m)

@@ -134,3 +134,31 @@ def test_a_campaign_at_three_times_the_box_is_flagged(declared, tmp_path):
     for r in res.records:  # nine parameters drawn from three times their ranges: all outside
         assert any("outside the declared box" in x for x in r["reasons"]), r["reasons"]
         assert r["outcome"] != "certified"
+
+
+def test_with_the_paper_weights_only_the_sets_keep_the_error_within_the_bound(declared):
+    # Y sec. V's lazy weights (Q = 1e5 1/m^2 on the whole current, R = 0.02 1/A^2) on the drawn,
+    # delayed plant: without the set constraints the error leaves the certified bound (it
+    # diverges), with them the bound holds
+    cert = declared["cert"]
+    sc = dataclasses.replace(
+        cert.scenario,
+        mpc=dataclasses.replace(cert.scenario.mpc, Q_x=1e5, Q_y=1e5, input_reference="zero"),
+    )
+    traj = build_trajectory(sc)
+    err = {}
+    for name in ("mpc", "mpc-nosets"):
+        ctrl = make_controller(name, sc, cert.machine, cert.pair)
+        res = simulate(build_plant(sc, cert.machine), ctrl, traj, cert.machine)
+        err[name] = res.summary()["max_contour_error_m"]
+    assert err["mpc"] <= cert.bound
+    assert not err["mpc-nosets"] <= cert.bound  # NaN (diverged) counts as outside
+
+
+def test_the_shipped_weights_track_far_inside_the_bound_even_without_the_sets(declared):
+    # with the feedforward target and Q = 1e9 1/m^2 the MPC tracks to a few um on the drawn,
+    # delayed plant: the sets are the guarantee, not what does the tracking (docs/mpc.md)
+    cert = declared["cert"]
+    assert cert.scenario.mpc.input_reference == "feedforward"
+    assert cert.comparison["mpc-nosets"]["max_contour_error_m"] < 0.1 * cert.bound
+    assert cert.comparison["mpc"]["max_contour_error_m"] < 0.1 * cert.bound

@@ -32,6 +32,7 @@ from mpc_gantry.workflows.certification import (
     judge,
     replace_tolerance,
 )
+from mpc_gantry.workflows.runs import build_plant
 from mpc_gantry.workflows.scenario import load_scenario
 
 DATA = Path(__file__).parent / "data"
@@ -126,7 +127,9 @@ def test_summary_numbers_match_the_run(cert, written):
 
 def test_verdict_consistent_with_reasons(cert, written):
     d = json.loads(written[2].read_text())
-    verdict, reasons = judge(cert.pair, cert.result, cert.scenario, cert.bound, cert.machine)
+    plant = build_plant(cert.scenario, cert.machine)  # the plant certify simulated
+    verdict, reasons = judge(cert.pair, cert.result, cert.scenario, cert.bound, cert.machine,
+                             plant_machine=plant.machine, plant_options=plant.options)
     assert d["verdict"] == verdict
     assert d["reasons"] == reasons
     if d["verdict"] == "PASS":
