@@ -348,6 +348,11 @@ class ToolPath:
     segments : sequence of Line or Arc
         At least one segment; each must start within :data:`JOIN_TOL` (1e-12 m) of where the
         previous one ends.
+    corner_tol : float
+        Tangent-direction change [rad] above which a joint is a corner; default
+        :data:`CORNER_TOL` (1e-9 rad). A part program passes its stated corner angle
+        (:data:`mpc_gantry.motion.corners.CORNER_ANGLE`, docs/part_programs.md): the rounding kinks
+        of its words are not corners there.
 
     Attributes
     ----------
@@ -356,7 +361,10 @@ class ToolPath:
         Cumulative arc length [m] at the segment boundaries (``breaks[0] = 0``).
     corners : tuple of int
         Indices ``i`` of joints (between segment ``i-1`` and ``i``) where the tangent direction
-        jumps by more than :data:`CORNER_TOL`: the feed must stop there.
+        jumps by more than ``corner_tol``: the feed must stop there.
+    turns : tuple of float
+        Signed tangent-direction change [rad] at every joint ``i = 1 .. n_segments - 1``
+        (entry ``i - 1``; positive turning left).
     curvature_breaks : tuple of int
         Joints where the signed curvature jumps (includes every corner); a jerk-limited profile
         must stop there too, since the acceleration would jump otherwise.
@@ -368,7 +376,8 @@ class ToolPath:
         consecutive segments.
     """
 
-    def __init__(self, segments: Sequence[Segment]):
+    def __init__(self, segments: Sequence[Segment], corner_tol: float = CORNER_TOL):
+        tol = check_number("corner_tol", corner_tol, unit="rad", low=0.0)
         segs = tuple(segments)
         if len(segs) == 0:
             raise InputError("path.segments", segments, "at least one Line or Arc")
@@ -377,6 +386,7 @@ class ToolPath:
                 raise InputError(f"path.segments[{i}]", seg, "a Line or an Arc")
         corners: list[int] = []
         kbreaks: list[int] = []
+        turns: list[float] = []
         for i in range(1, len(segs)):
             prev, cur = segs[i - 1], segs[i]
             gap = float(np.hypot(*(cur.start - prev.end)))
@@ -392,7 +402,8 @@ class ToolPath:
             turn = math.atan2(
                 t_prev[0] * t_cur[1] - t_prev[1] * t_cur[0], float(t_prev @ t_cur)
             )
-            if abs(turn) > CORNER_TOL:
+            turns.append(turn)
+            if abs(turn) > tol:
                 corners.append(i)
                 kbreaks.append(i)
                 continue
@@ -404,6 +415,8 @@ class ToolPath:
         self.breaks: FloatArray = np.concatenate([[0.0], np.cumsum([g.length for g in segs])])
         self.corners: tuple[int, ...] = tuple(corners)
         self.curvature_breaks: tuple[int, ...] = tuple(kbreaks)
+        self.turns: tuple[float, ...] = tuple(turns)
+        self.corner_tol: float = tol
 
     def __repr__(self) -> str:
         return f"ToolPath({len(self.segments)} segments, length={self.length:.6g} m)"
