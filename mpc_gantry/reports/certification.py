@@ -41,6 +41,7 @@ from mpc_gantry.fileio import jsonable, replace_dir_atomic
 from mpc_gantry.reports.certification_plots import make_plots
 from mpc_gantry.reports.html import escape, fmt_num, ok_cell, page, table
 from mpc_gantry.reports.outdir import check_out_dir
+from mpc_gantry.reports.part import part_section
 from mpc_gantry.reports.plots import Plot, figure_html
 
 if TYPE_CHECKING:
@@ -545,6 +546,7 @@ def render_html(cert: Any, summary: dict[str, Any], plots: list[Plot]) -> str:
     body = "".join([
         _section_header(cert, summary),
         _section_cut(cert, summary),
+        part_section(summary),
         _section_bounds(cert, summary),
         _section_achieved(cert, summary),
         _section_budget(cert),
@@ -576,8 +578,10 @@ def write_report(cert: Any, out_dir: str | os.PathLike[str]) -> tuple[Path, Path
 
     Parameters
     ----------
-    cert : Certification
-        The outcome of :func:`mpc_gantry.workflows.certification.certify`.
+    cert : Certification or PartCertification
+        The outcome of :func:`mpc_gantry.workflows.certification.certify` or of
+        :func:`mpc_gantry.workflows.part_certification.certify_part` (its ``summary()`` adds
+        the part's contours; the rest of the page is its ``certification``'s).
     out_dir : path-like
         Output directory; created (with its parents) if missing. If it exists it may hold only a
         previous report's files, since it is replaced as a whole.
@@ -597,8 +601,9 @@ def write_report(cert: Any, out_dir: str | os.PathLike[str]) -> tuple[Path, Path
     summary = jsonable(cert.summary())
     validate_summary(summary)
     text_json = json.dumps(summary, indent=2, allow_nan=False) + "\n"
-    plots = make_plots(cert)
-    text_html = render_html(cert, summary, plots)
+    base = getattr(cert, "certification", cert)
+    plots = make_plots(base)
+    text_html = render_html(base, summary, plots)
 
     replace_dir_atomic(
         out,

@@ -263,8 +263,9 @@ def _plot_ballbar(cert: Any) -> _Drawn | None:
     arc = max(arcs, key=lambda a: a.length)
     c = np.asarray(arc.center)
     # samples whose reference lies on this arc (by arc length)
-    segs = list(traj.path.segments)
-    i = segs.index(arc)
+    # by identity: the segments' dataclass equality compares numpy arrays, and list.index would
+    # raise on the first other arc it compares
+    i = next(k for k, g in enumerate(traj.path.segments) if g is arc)
     s0, s1 = traj.path.breaks[i], traj.path.breaks[i + 1]
     sel = (np.asarray(traj.s) >= s0) & (np.asarray(traj.s) <= s1)
     rel = res.tool[sel] - c

@@ -262,6 +262,7 @@ class Certification:
 def judge(
     pair: SetPair, res: SimulationResult, scenario: Scenario, bound: float,
     machine: Machine | None = None, plant_delay: int | None = None,
+    beam_on: Any = None,
 ) -> tuple[str, list[str]]:
     """PASS/FAIL and the reasons (every failed link is listed; PASS lists what was checked).
 
@@ -280,6 +281,9 @@ def judge(
         against the declared error bound, and its delay against the declared one.
     plant_delay : int, optional
         The input delay of the plant the run simulated [samples]; the scenario's by default.
+    beam_on : array of bool, optional
+        Per sample, whether the beam is on (a part program): the achieved contour error is then
+        judged on those samples only; the sets, W and the head range on every sample.
 
     Returns
     -------
@@ -324,9 +328,15 @@ def judge(
     check(bool(np.all((xm >= x_range[0]) & (xm <= x_range[1]))),
           "head stayed inside the segment range the beam set covers",
           f"head left the segment range [{x_range[0]}, {x_range[1]}] m")
-    check(ach["max_contour_error_m"] <= bound,
-          f"achieved contour error {ach['max_contour_error_m'] * 1e3:.4g} mm <= certified bound",
-          f"achieved contour error {ach['max_contour_error_m'] * 1e3:.4g} mm EXCEEDS the "
+    where = ""
+    contour_max = ach["max_contour_error_m"]
+    if beam_on is not None:
+        on = np.asarray(beam_on, bool)
+        where = " on the beam-on samples"
+        contour_max = _worst(res.contour[on]) if np.any(on) else 0.0
+    check(contour_max <= bound,
+          f"achieved contour error{where} {contour_max * 1e3:.4g} mm <= certified bound",
+          f"achieved contour error{where} {contour_max * 1e3:.4g} mm EXCEEDS the "
           "certified bound (a toolbox defect: please report)")
     check(ach["max_abs_ex_m"] <= pair.bounds.ex and ach["max_abs_ey_m"] <= pair.bounds.ey,
           "achieved per-axis errors within the certified per-axis bounds",

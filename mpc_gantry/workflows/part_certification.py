@@ -1,0 +1,304 @@
+"""Certification of a part program: the scenario's machine, sets and controller on the reference
+of a whole program (docs/part_programs.md, "Certifying a part").
+
+The set guarantee is judged on every sample (the states in their sets, the realised disturbance
+inside W, the head inside the bank's segment range), because a rapid that left a set would leave
+the next cut without a guarantee. The contour tolerance is judged only where the beam is on, per
+contour, against the **programmed** path: a contour's certified bound is the controller's bound
+plus the largest corner deviation of its blends, and the drawing's bound adds the reader's share
+``PartProgram.max_deviation``. Rapids only have to stay in the travel and within the limits (the
+reference is checked against them).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from mpc_gantry.errors import InputError
+from mpc_gantry.motion.corners import Corner, CornerPolicy
+from mpc_gantry.motion.part import PartProgram
+from mpc_gantry.motion.part_reference import PartReference, build_part_reference
+from mpc_gantry.workflows.certification import Certification, contour_bound_for_path, judge
+from mpc_gantry.workflows.runs import (
+    build_limits,
+    build_plant,
+    load_scenario_machine,
+    make_controller,
+)
+from mpc_gantry.workflows.scenario import Scenario, load_scenario
+from mpc_gantry.workflows.simulation import simulate
+
+if TYPE_CHECKING:
+    from mpc_gantry.machine.parameters import Machine
+    from mpc_gantry.sets import SetPair
+
+__all__ = ["ContourResult", "PartCertification", "certify_part", "check_part_placement"]
+
+
+@dataclass(frozen=True)
+class ContourResult:
+    """What the certificate says about one contour (one cut move).
+
+    Attributes
+    ----------
+    move : int
+        Index of the move in the program.
+    origin : str
+        Where it comes from (source lines, DXF contour).
+    feed : float
+        Feed it was cut at [m/s].
+    length : float
+        Programmed length [m].
+    corners : tuple of Corner
+        Its corners and what the reference did there.
+    corner_deviation : float
+        Largest corner deviation [m] (0 without blends).
+    certified_bound : float
+        Controller bound plus ``corner_deviation`` [m]: the distance from the programmed path.
+    drawing_bound : float
+        ``certified_bound`` plus the reader's ``max_deviation`` [m]: the distance from the
+        drawing.
+    achieved : float
+        Largest distance of a beam-on tool point of the run to the programmed path [m].
+    samples : int
+        Beam-on samples judged.
+    """
+
+    move: int
+    origin: str
+    feed: float
+    length: float
+    corners: tuple[Corner, ...]
+    corner_deviation: float
+    certified_bound: float
+    drawing_bound: float
+    achieved: float
+    samples: int
+
+    def to_dict(self) -> dict[str, Any]:
+        """The contour's entry of ``summary.json``'s ``part.contours``."""
+        return {
+            "move": self.move, "origin": self.origin, "feed_m_s": self.feed,
+            "length_m": self.length, "corner_deviation_m": self.corner_deviation,
+            "certified_bound_m": self.certified_bound, "drawing_bound_m": self.drawing_bound,
+            "achieved_m": self.achieved, "samples": self.samples,
+            "corners": [{"point_m": list(c.point), "turn_rad": c.turn, "action": c.action,
+                         "reason": c.reason, "allowance_m": c.allowance,
+                         "deviation_m": c.deviation} for c in self.corners],
+        }
+
+
+@dataclass
+class PartCertification:
+    """Outcome of :func:`certify_part`.
+
+    Attributes
+    ----------
+    certification : Certification
+        The run's certificate (its trajectory is the part's reference).
+    reference : PartReference
+    contours : list of ContourResult
+    policy : CornerPolicy
+    """
+
+    certification: Certification
+    reference: PartReference
+    contours: list[ContourResult] = field(default_factory=list)
+    policy: CornerPolicy = field(default_factory=CornerPolicy)
+
+    @property
+    def verdict(self) -> str:
+        """``"PASS"`` or ``"FAIL"``."""
+        return self.certification.verdict
+
+    def summary(self) -> dict[str, Any]:
+        """``summary.json``: the certificate's keys and ``part`` (per contour)."""
+        s = self.certification.summary()
+        prog = self.reference.program
+        s["part"] = {
+            "source": prog.source,
+            "offset_m": list(self.reference.offset),
+            "reader_max_deviation_m": prog.max_deviation,
+            "corner_policy": {"mode": self.policy.mode, "tolerance_m": self.policy.tolerance,
+                              "angle_rad": self.policy.angle},
+            "beam_on_samples": int(np.sum(self.reference.beam_on)),
+            "contours": [c.to_dict() for c in self.contours],
+        }
+        return s
+
+
+def check_part_placement(ref: PartReference, machine: Machine, pair: SetPair | None) -> None:
+    """Refuse a part outside the machine's travel or outside the head range the bank covers.
+
+    Parameters
+    ----------
+    ref : PartReference
+        The placed part's reference.
+    machine : Machine
+        Its travel ranges (the tool point's workspace).
+    pair : SetPair, optional
+        The bank: its head-position segment range must hold the part's head extent.
+
+    Raises
+    ------
+    InputError
+        ``part.offset`` naming the part's extent and the range it must lie in.
+    """
+    lo, hi = ref.trajectory.path.bounding_box()
+    plo, phi = ref.program.bounding_box(ref.offset)
+    lo, hi = np.minimum(lo, plo), np.maximum(hi, phi)
+    (x0, x1), (y0, y1) = machine.travel()
+    if lo[0] < x0 or hi[0] > x1 or lo[1] < y0 or hi[1] > y1:
+        raise InputError(
+            "part.offset", list(ref.offset),
+            f"a placement inside the travel x in [{x0:g}, {x1:g}] m, y in [{y0:g}, {y1:g}] m "
+            f"(the part spans x in [{lo[0]:.6g}, {hi[0]:.6g}] m, y in [{lo[1]:.6g}, "
+            f"{hi[1]:.6g}] m)")
+    if pair is not None and (lo[0] < pair.grid.lo or hi[0] > pair.grid.hi):
+        raise InputError(
+            "part.offset", list(ref.offset),
+            f"a part whose head range x in [{lo[0]:.6g}, {hi[0]:.6g}] m lies inside the head "
+            f"range the set bank covers, [{pair.grid.lo:g}, {pair.grid.hi:g}] m (the "
+            "scenario's sets.segments); place it there or bank the part's range")
+
+
+def _contours(ref: PartReference, tool: Any, bound: float) -> list[ContourResult]:
+    errs = ref.contour_errors(tool)
+    prog = ref.program
+    out = []
+    for i in ref.contours:
+        plan = ref.plans[i]
+        dev = plan.max_deviation
+        e = errs[i]
+        feed = ref.feeds[i]
+        assert feed is not None  # a cut move has a feed
+        out.append(ContourResult(
+            move=i, origin=prog.moves[i].origin, feed=feed, length=plan.programmed.length,
+            corners=plan.corners, corner_deviation=dev, certified_bound=bound + dev,
+            drawing_bound=bound + dev + prog.max_deviation,
+            achieved=float(np.max(e)) if e.size else 0.0, samples=int(e.size)))
+    return out
+
+
+def _judge_contours(contours: list[ContourResult], eps_c: float,
+                    reasons_ok: list[str], reasons_fail: list[str]) -> None:
+    worst_c = max(contours, key=lambda c: c.drawing_bound, default=None)
+    if worst_c is None:
+        reasons_fail.append("the program has no cut move: nothing to certify")
+        return
+    over = [c for c in contours if not c.drawing_bound <= eps_c]
+    if over:
+        reasons_fail.append(
+            f"{len(over)} contour(s) with a certified bound (controller + corner blends + "
+            f"reader) above eps_c {eps_c * 1e3:.4g} mm (worst {worst_c.drawing_bound * 1e3:.4g}"
+            f" mm, {worst_c.origin})")
+    else:
+        reasons_ok.append(
+            f"every contour's certified bound (controller + corner blends + reader) <= eps_c "
+            f"{eps_c * 1e3:.4g} mm (worst {worst_c.drawing_bound * 1e3:.4g} mm)")
+    bad = [c for c in contours if not c.achieved <= c.certified_bound]
+    if bad:
+        reasons_fail.append(
+            f"{len(bad)} contour(s) whose achieved error from the programmed path EXCEEDS its "
+            "certified bound (a toolbox defect: please report)")
+    else:
+        worst = max(c.achieved for c in contours)
+        reasons_ok.append(f"every contour's achieved error from the programmed path (worst "
+                          f"{worst * 1e3:.4g} mm) <= its certified bound")
+
+
+def certify_part(
+    scenario: Scenario | str,
+    program: PartProgram,
+    *,
+    policy: CornerPolicy | None = None,
+    offset: Sequence[float] = (0.0, 0.0),
+    feed: float | None = None,
+    feed_scale: float = 1.0,
+    cache_dir: str | Path | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
+    pair: SetPair | None = None,
+) -> PartCertification:
+    """Certify a part program on a scenario's machine, sets and controller.
+
+    Parameters
+    ----------
+    scenario : Scenario or str
+        Machine, ``Ts`` [s], per-axis feed limits, tolerances, sets and MPC settings (its own
+        path is not used).
+    program : PartProgram
+        The part (:func:`~mpc_gantry.motion.gcode.read_gcode`,
+        :func:`~mpc_gantry.motion.dxf.read_dxf`).
+    policy : CornerPolicy, optional
+        What the reference does at corners (default: stop).
+    offset : (float, float)
+        Placement of the program's origin on the bed [m].
+    feed : float, optional
+        Feed of every cut [m/s] instead of the program's F.
+    feed_scale : float
+        Factor on every feed (dimensionless).
+    cache_dir : path-like, optional
+        Set-bank cache.
+    progress : callable, optional
+        ``progress(stage, k, K)``.
+    pair : SetPair, optional
+        The scenario's verified pair when the caller already holds it (the feed search certifies
+        one part many times); it must be the scenario's (its design key is compared).
+
+    Returns
+    -------
+    PartCertification
+
+    Raises
+    ------
+    InputError
+        Bad arguments, or a part outside the travel or the bank's head range.
+    NotCertifiableError
+        No verified set pair for the tolerances.
+    """
+    from mpc_gantry.sets import design_key, get_pair
+
+    sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    machine = load_scenario_machine(sc)
+    say = progress or (lambda stage, k, K: None)
+    pol = policy if policy is not None else CornerPolicy()
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    ref = build_part_reference(program, build_limits(sc), sc.Ts, pol, offset=offset, feed=feed,
+                               feed_scale=feed_scale)
+    timings["trajectory"] = time.perf_counter() - t0
+    check_part_placement(ref, machine, None)
+    t0 = time.perf_counter()
+    if pair is None:
+        pair, origin = get_pair(sc, machine, cache_dir, progress=lambda m: say(m, 0, 0))
+    else:
+        key = design_key(sc, machine)
+        if pair.key != key:
+            raise InputError("pair", pair.key, f"the scenario's set pair (design key {key})")
+        origin = "given by the caller"
+    timings["sets"] = time.perf_counter() - t0
+    check_part_placement(ref, machine, pair)
+    traj = ref.trajectory
+    bound, kind = contour_bound_for_path(pair.bounds, traj.path)
+    t0 = time.perf_counter()
+    res = simulate(build_plant(sc, machine), make_controller("mpc", sc, machine, pair), traj,
+                   machine, progress=lambda k, K: say("closed loop", k, K))
+    timings["closed_loop"] = time.perf_counter() - t0
+    verdict, reasons = judge(pair, res, sc, bound, machine, beam_on=ref.beam_on)
+    contours = _contours(ref, res.tool, bound)
+    ok = reasons if verdict == "PASS" else []
+    fails = [] if verdict == "PASS" else reasons
+    _judge_contours(contours, sc.tolerance.eps_c, ok, fails)
+    cert = Certification(
+        scenario=sc, machine=machine, verdict="FAIL" if fails else "PASS",
+        reasons=fails if fails else ok, pair=pair, origin=origin, traj=traj, result=res,
+        bound=bound, bound_kind=kind, comparison={"mpc": res.summary()}, timings=timings,
+        runs={"mpc": res},
+    )
+    return PartCertification(certification=cert, reference=ref, contours=contours, policy=pol)
