@@ -12,11 +12,49 @@ from mpc_gantry.cli.progress import Progress
 __all__ = ["register"]
 
 
+def _cmd_certify_part(args: argparse.Namespace) -> int:
+    from mpc_gantry.reports.certification import write_report
+    from mpc_gantry.workflows.part_certification import (
+        certify_part_scenario,
+        part_base_scenario,
+        part_scenario,
+    )
+
+    base = part_base_scenario(args.scenario, args.machine, args.eps_c)
+    sc = part_scenario(base, args.part, eps_c=args.eps_c, feed=args.feed, offset=args.offset,
+                       corners=args.corners, corner_tolerance=args.corner_tol)
+    prog = Progress(args.quiet)
+    pc = certify_part_scenario(sc, cache_dir=args.cache, progress=prog)
+    prog.done()
+    html, js = write_report(pc, args.out)
+    s = pc.summary()
+    print(f"{s['verdict']}: {sc.name} on {s['machine']} (eps_c "
+          f"{sc.tolerance.eps_c * 1e3:.4g} mm)")
+    for c in s["part"]["contours"]:
+        print(f"  {c['origin']}: feed {c['feed_m_s'] * 6e4:.5g} mm/min, certified bound "
+              f"{c['drawing_bound_m'] * 1e3:.4g} mm, achieved {c['achieved_m'] * 1e3:.4g} mm")
+    for r in s["reasons"]:
+        print(f"  - {r}")
+    print(f"report: {html}\nsummary: {js}")
+    return EXIT_OK if s["verdict"] == "PASS" else EXIT_FAIL
+
+
+def _is_part_scenario(name: str | None) -> bool:
+    from mpc_gantry.workflows.scenario import load_scenario
+
+    return name is not None and load_scenario(name).path.kind == "part"
+
+
 def _cmd_certify(args: argparse.Namespace) -> int:
     # the API is imported when the subcommand runs, so that ``mpc-gantry --help`` stays fast
+    from mpc_gantry.errors import InputError
     from mpc_gantry.reports.certification import write_report
     from mpc_gantry.workflows.certification import certify
 
+    if args.part is not None or args.machine is not None or _is_part_scenario(args.scenario):
+        return _cmd_certify_part(args)
+    if args.scenario is None:
+        raise InputError("scenario", None, "a scenario, or --part FILE --machine NAME")
     prog = Progress(args.quiet)
     cert = certify(args.scenario, cache_dir=args.cache, progress=prog,
                    compare=not args.no_compare, rebuild=args.rebuild, margin=args.margin)
@@ -55,7 +93,23 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         What ``ArgumentParser.add_subparsers`` returned; each subcommand sets ``func``.
     """
     c = subparsers.add_parser("certify", help="certify a cut: sets, closed loop, report")
-    c.add_argument("scenario")
+    c.add_argument("scenario", nargs="?", default=None,
+                   help="scenario file or name (a part scenario, or the settings for --part)")
+    c.add_argument("--part", default=None,
+                   help="part program to certify (.nc .gcode .ngc .dxf; docs/part_programs.md)")
+    c.add_argument("--machine", default=None,
+                   help="machine of the part (its template scenarios/parts/NAME.toml gives "
+                        "the settings when no scenario is named)")
+    c.add_argument("--eps-c", type=float, default=None,
+                   help="contour tolerance [m] (required unless a scenario gives it)")
+    c.add_argument("--feed", type=float, default=None,
+                   help="feed of every cut [m/s] (default: the program's F; required for DXF)")
+    c.add_argument("--offset", type=float, nargs=2, default=None, metavar=("X", "Y"),
+                   help="placement of the part's origin on the bed [m]")
+    c.add_argument("--corners", choices=("stop", "blend"), default=None,
+                   help="stop at every corner, or blend corners between lines")
+    c.add_argument("--corner-tol", type=float, default=None,
+                   help="corner allowance [m] of --corners blend")
     c.add_argument("--out", required=True, help="directory for report.html and summary.json")
     c.add_argument("--cache", default=None, help="set-bank cache directory")
     c.add_argument("--rebuild", action="store_true", help="recompute the set bank")

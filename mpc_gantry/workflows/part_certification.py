@@ -12,6 +12,9 @@ reference is checked against them).
 
 from __future__ import annotations
 
+import dataclasses
+import math
+import re
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -21,24 +24,33 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mpc_gantry.errors import InputError
-from mpc_gantry.motion.corners import Corner, CornerPolicy
+from mpc_gantry.motion.corners import CORNER_ANGLE, Corner, CornerPolicy
+from mpc_gantry.motion.dxf import DEFAULT_LEAD_IN
 from mpc_gantry.motion.part import PartProgram
+from mpc_gantry.motion.part_files import head_range, part_kind, read_part
 from mpc_gantry.motion.part_reference import PartReference, build_part_reference
-from mpc_gantry.workflows.certification import Certification, contour_bound_for_path, judge
+from mpc_gantry.validation import check_number
+from mpc_gantry.workflows.certification import (
+    Certification,
+    contour_bound_for_path,
+    judge,
+    replace_tolerance,
+)
 from mpc_gantry.workflows.runs import (
     build_limits,
     build_plant,
     load_scenario_machine,
     make_controller,
 )
-from mpc_gantry.workflows.scenario import Scenario, load_scenario
+from mpc_gantry.workflows.scenario import SCENARIO_DIR, PathSpec, Scenario, load_scenario
 from mpc_gantry.workflows.simulation import simulate
 
 if TYPE_CHECKING:
     from mpc_gantry.machine.parameters import Machine
     from mpc_gantry.sets import SetPair
 
-__all__ = ["ContourResult", "PartCertification", "certify_part", "check_part_placement"]
+__all__ = ["ContourResult", "PartCertification", "certify_part", "certify_part_scenario",
+           "check_part_placement", "part_base_scenario", "part_of_scenario", "part_scenario"]
 
 
 @dataclass(frozen=True)
@@ -302,3 +314,164 @@ def certify_part(
         runs={"mpc": res},
     )
     return PartCertification(certification=cert, reference=ref, contours=contours, policy=pol)
+
+
+def part_of_scenario(sc: Scenario) -> tuple[PartProgram, CornerPolicy, tuple[float, float],
+                                            float | None]:
+    """(program, corner policy, offset [m], feed [m/s] or None) of a ``kind = "part"`` scenario.
+
+    Parameters
+    ----------
+    sc : Scenario
+        A scenario whose ``[path]`` names a part (docs/part_programs.md).
+
+    Raises
+    ------
+    InputError
+        ``path.kind`` other than ``"part"``.
+    """
+    if sc.path.kind != "part":
+        raise InputError("path.kind", sc.path.kind, '"part" (a scenario that names a part file)',
+                         sc.source_file or None)
+    p = sc.path.params
+    prog = read_part(p["file"], feed=p["feed"], lead_in=p["lead_in"], field="path.file")
+    policy = CornerPolicy(p["corners"], p["corner_tolerance"], p["corner_angle"])
+    return prog, policy, (float(p["offset"][0]), float(p["offset"][1])), p["feed"]
+
+
+def part_scenario(
+    base: Scenario,
+    part: str | Path | None = None,
+    *,
+    eps_c: float | None = None,
+    feed: float | None = None,
+    offset: Sequence[float] | None = None,
+    corners: str | None = None,
+    corner_tolerance: float | None = None,
+) -> Scenario:
+    """A part scenario from ``base`` with the given fields replaced (the command line's
+    ``certify --part``); the bank's head range is chosen again from the placed part.
+
+    Parameters
+    ----------
+    base : Scenario
+        Machine, ``Ts`` [s], feed limits, tolerance split, sets and MPC settings (a part
+        scenario, or any scenario whose path is replaced by ``part``).
+    part : path-like, optional
+        The part file (``.nc .gcode .ngc .dxf``); required unless ``base`` names one.
+    eps_c : float, optional
+        Contour tolerance [m] (the split ``eps_x : eps_y`` of ``base`` is kept).
+    feed : float, optional
+        Feed of every cut [m/s] instead of the program's F (required for a DXF).
+    offset : (float, float), optional
+        Placement of the part on the bed [m].
+    corners : {"stop", "blend"}, optional
+        Corner policy.
+    corner_tolerance : float, optional
+        Corner allowance [m] for ``"blend"``.
+
+    Returns
+    -------
+    Scenario
+    """
+    if base.path.kind == "part":
+        params = dict(base.path.params)
+    elif part is None:
+        raise InputError("part", None, "a part file (the scenario does not name one)")
+    else:
+        params = {"file": "", "offset": [0.0, 0.0], "feed": None, "corners": "stop",
+                  "corner_tolerance": 0.0, "corner_angle": CORNER_ANGLE,
+                  "lead_in": DEFAULT_LEAD_IN}
+    if part is not None:
+        part_kind(part, "--part")
+        params["file"] = str(Path(part).resolve())
+    if feed is not None:
+        params["feed"] = check_number("--feed", feed, unit="m/s", low=0.0, low_open=True)
+    if offset is not None:
+        params["offset"] = [check_number("--offset x", offset[0], unit="m"),
+                            check_number("--offset y", offset[1], unit="m")]
+    if corners is not None:
+        params["corners"] = corners
+    if corner_tolerance is not None:
+        params["corner_tolerance"] = corner_tolerance
+    CornerPolicy(params["corners"], params["corner_tolerance"], params["corner_angle"])
+    prog = read_part(params["file"], feed=params["feed"], lead_in=params["lead_in"],
+                     field="--part")
+    lo, hi = head_range(prog, params["offset"])
+    stem = Path(params["file"]).stem
+    width = (base.sets.seg_hi - base.sets.seg_lo) / base.sets.seg_count
+    sets = dataclasses.replace(base.sets, seg_lo=lo, seg_hi=hi,
+                               seg_count=max(1, math.ceil((hi - lo) / width - 1e-9)))
+    sc = dataclasses.replace(base, path=PathSpec(kind="part", params=params), sets=sets,
+                             name=f"{base.name}-{re.sub(r'[^A-Za-z0-9_.-]', '_', stem)}")
+    if eps_c is not None:
+        sc = replace_tolerance(sc, check_number("--eps-c", eps_c, unit="m", low=0.0,
+                                                low_open=True))
+    return sc
+
+
+def certify_part_scenario(
+    sc: Scenario,
+    *,
+    cache_dir: str | Path | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
+    pair: SetPair | None = None,
+    feed_scale: float = 1.0,
+) -> PartCertification:
+    """:func:`certify_part` of a ``kind = "part"`` scenario (its part, placement, feed and
+    corner policy).
+
+    Parameters
+    ----------
+    sc : Scenario
+    cache_dir : path-like, optional
+        Set-bank cache.
+    progress : callable, optional
+        ``progress(stage, k, K)``.
+    pair : SetPair, optional
+        The scenario's verified pair, when already held.
+    feed_scale : float
+        Factor on every feed (dimensionless).
+    """
+    prog, policy, offset, feed = part_of_scenario(sc)
+    return certify_part(sc, prog, policy=policy, offset=offset, feed=feed,
+                        feed_scale=feed_scale, cache_dir=cache_dir, progress=progress, pair=pair)
+
+
+def part_base_scenario(scenario: str | Path | None, machine: str | None,
+                       eps_c: float | None) -> Scenario:
+    """The scenario that gives a part's settings: the named one, or the machine's part template
+    ``scenarios/parts/<machine>.toml`` (then ``eps_c`` is required).
+
+    Parameters
+    ----------
+    scenario : path-like or None
+        A scenario file or name.
+    machine : str or None
+        A machine name (must match the scenario's when both are given).
+    eps_c : float or None
+        The contour tolerance [m] the caller gives.
+
+    Raises
+    ------
+    InputError
+        Neither given, no template for the machine, a machine other than the scenario's, or no
+        ``eps_c`` without a scenario.
+    """
+    if scenario is not None:
+        sc = load_scenario(scenario)
+        if machine is not None and machine != sc.machine:
+            raise InputError("--machine", machine, f"the scenario's machine {sc.machine!r} "
+                             "(or leave --machine out)")
+        return sc
+    if machine is None:
+        raise InputError("--machine", None, "a machine name (or a scenario) for --part")
+    template = SCENARIO_DIR / "parts" / f"{machine}.toml"
+    if not template.is_file():
+        known = sorted(p.stem for p in (SCENARIO_DIR / "parts").glob("*.toml"))
+        raise InputError("--machine", machine, "a machine with a part template in "
+                         f"scenarios/parts/: one of {', '.join(known)}")
+    if eps_c is None:
+        raise InputError("--eps-c", None, "a contour tolerance in m (required unless a "
+                         "scenario gives it)")
+    return load_scenario(template)

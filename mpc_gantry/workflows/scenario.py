@@ -17,6 +17,9 @@ from typing import Any
 
 from mpc_gantry.errors import InputError
 from mpc_gantry.machine.plant import PlantOptions
+from mpc_gantry.motion.corners import CORNER_ANGLE
+from mpc_gantry.motion.dxf import DEFAULT_LEAD_IN
+from mpc_gantry.motion.part_files import head_range, part_kind, read_part
 from mpc_gantry.validation import check_int, check_number
 
 __all__ = [
@@ -36,7 +39,8 @@ __all__ = [
 
 SCENARIO_DIR = Path(__file__).resolve().parents[2] / "scenarios"
 
-PATH_KINDS = ("yuan_circle", "garcia_point_to_point", "garcia_diagonal", "garcia_ballbar", "lines")
+PATH_KINDS = ("yuan_circle", "garcia_point_to_point", "garcia_diagonal", "garcia_ballbar", "lines",
+              "part")
 ALGORITHMS = ("grow", "rpi", "max")
 
 
@@ -50,7 +54,10 @@ class PathSpec:
         One of :data:`PATH_KINDS`.
     params : dict
         Keyword arguments of the path builder of :mod:`mpc_gantry.motion.paths` (lengths in m),
-        or ``points`` (a list of ``[x, y]`` in m) for ``lines``.
+        ``points`` (a list of ``[x, y]`` in m) for ``lines``, or for ``part``
+        (docs/part_programs.md): ``file`` (absolute), ``offset`` [m], ``feed`` [m/s] or None,
+        ``corners`` ("stop"/"blend"), ``corner_tolerance`` [m], ``corner_angle`` [rad] and
+        ``lead_in`` [m].
     """
 
     kind: str
@@ -362,6 +369,39 @@ class _Reader:
             )
 
 
+def _part_params(pt: _Reader, base: Path) -> dict[str, Any]:
+    """The ``[path]`` fields of ``kind = "part"``: the file relative to the scenario file."""
+    f = pt.string("file")
+    file = (base / f).resolve()
+    try:
+        part_kind(file, "path.file")
+    except InputError as exc:
+        raise InputError("path.file", f, exc.allowed, pt.source) from None
+    offset = pt.pair("offset", [0.0, 0.0], unit="m")
+    feed = pt.number("feed", None, lo=0.0, hi=100.0, lo_open=True, unit="m/s")
+    corners = pt.string("corners", "stop", choices=("stop", "blend"))
+    tol = pt.number("corner_tolerance", None, lo=0.0, hi=0.01, lo_open=True, unit="m")
+    if corners == "blend" and tol is None:
+        raise InputError("path.corner_tolerance", None, "a corner allowance > 0 in m (required "
+                         'with corners = "blend")', pt.source)
+    angle = pt.number("corner_angle", CORNER_ANGLE, lo=0.0, hi=math.pi / 2, lo_open=True,
+                      unit="rad")
+    lead_in = pt.number("lead_in", DEFAULT_LEAD_IN, lo=0.0, hi=0.1, unit="m")
+    return {"file": str(file), "offset": list(offset), "feed": feed, "corners": corners,
+            "corner_tolerance": 0.0 if tol is None else tol, "corner_angle": angle,
+            "lead_in": lead_in}
+
+
+def _part_segments(params: dict[str, Any], d0: SetSpec) -> tuple[float, float, int]:
+    """(lo, hi, count) of a part's bank: the part's head extent plus ``HEAD_MARGIN``, at the
+    default bank's segment width (or finer)."""
+    prog = read_part(params["file"], feed=params["feed"], lead_in=params["lead_in"],
+                     field="path.file")
+    lo, hi = head_range(prog, params["offset"])
+    width = (d0.seg_hi - d0.seg_lo) / d0.seg_count
+    return lo, hi, max(1, math.ceil((hi - lo) / width - 1e-9))
+
+
 def resolve_scenario_path(name_or_path: str | Path) -> Path:
     """A scenario by file path or by bare name in ``scenarios/``.
 
@@ -425,8 +465,11 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
 
     pt = top.table("path")
     kind = pt.string("kind", choices=PATH_KINDS)
-    params = {k: v for k, v in pt.data.items() if k != "kind"}
-    pt.used |= set(params)
+    if kind == "part":
+        params = _part_params(pt, path.parent)
+    else:
+        params = {k: v for k, v in pt.data.items() if k != "kind"}
+        pt.used |= set(params)
     pt.done()
 
     fd = top.table("feed")
@@ -458,9 +501,13 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     st = top.table("sets", {})
     seg = st.table("segments", {})
     d0 = SetSpec()
-    seg_lo = seg.number("lo", d0.seg_lo, lo=-10, hi=10, unit="m")
-    seg_hi = seg.number("hi", d0.seg_hi, lo=-10, hi=10, unit="m")
-    seg_count = seg.integer("count", d0.seg_count, lo=1, hi=200)
+    if kind == "part" and "lo" not in seg.data and "hi" not in seg.data:
+        seg_lo, seg_hi, count0 = _part_segments(params, d0)
+    else:
+        seg_lo, seg_hi, count0 = d0.seg_lo, d0.seg_hi, d0.seg_count
+    seg_lo = seg.number("lo", seg_lo, lo=-10, hi=10, unit="m")
+    seg_hi = seg.number("hi", seg_hi, lo=-10, hi=10, unit="m")
+    seg_count = seg.integer("count", count0, lo=1, hi=200)
     seg.done()
     if seg_hi <= seg_lo:
         raise InputError(
