@@ -7,7 +7,6 @@ that the benchmarks use the same ones without importing the tests.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import pytest
 
@@ -26,18 +25,6 @@ def data_dir() -> Path:
 def circle_7seg() -> Path:
     """Yuan's circle with 7 segment models instead of 23 (fast set computation)."""
     return DATA / "yuan2019_circle_7seg.toml"
-
-
-@pytest.fixture(scope="session")
-def circle_7seg_pair(circle_7seg: Path) -> tuple[Any, Any]:
-    """(scenario, verified set pair) of the 7-segment circle, built or loaded once per session."""
-    from mpc_gantry.sets import get_pair
-    from mpc_gantry.workflows.runs import load_scenario_machine
-    from mpc_gantry.workflows.scenario import load_scenario
-
-    sc = load_scenario(circle_7seg)
-    pair, _ = get_pair(sc, load_scenario_machine(sc))
-    return sc, pair
 
 
 @pytest.fixture(scope="session")

@@ -4,6 +4,7 @@ and as G-code giving the same path and the same certificate (docs/part_programs.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import math
 from pathlib import Path
@@ -16,11 +17,15 @@ from mpc_gantry.errors import InputError
 from mpc_gantry.motion.corners import CornerPolicy
 from mpc_gantry.motion.dxf import read_dxf
 from mpc_gantry.motion.gcode import read_gcode
+from mpc_gantry.sets import get_pair
 from mpc_gantry.workflows.part_certification import certify_part
+from mpc_gantry.workflows.runs import load_scenario_machine
+from mpc_gantry.workflows.scenario import load_scenario
 
 PARTS = Path(__file__).resolve().parents[1] / "scenarios" / "parts"
+DATA = Path(__file__).parent / "data"
 ALLOW = 50e-6
-OFFSET = (-0.02, -0.01)  # inside the 7-segment bank's head range [-0.055, 0.055] m
+OFFSET = (-0.02, -0.01)  # inside the bank's head range [-0.025, 0.02] m
 
 
 def _plate_module():
@@ -46,8 +51,14 @@ def _small_plate(path: Path) -> None:
 
 
 @pytest.fixture(scope="module")
-def setup(circle_7seg_pair):
-    return circle_7seg_pair
+def setup(tmp_path_factory):
+    """The tiny part scenario's settings with a bank over x in [-25, 20] mm (2 segment models),
+    built once: the square and the plate are placed inside it."""
+    base = load_scenario(DATA / "part_tiny.toml")
+    sc = dataclasses.replace(base, sets=dataclasses.replace(base.sets, seg_lo=-0.025,
+                                                            seg_hi=0.02, seg_count=2))
+    pair, _ = get_pair(sc, load_scenario_machine(sc), tmp_path_factory.mktemp("bank"))
+    return sc, pair
 
 
 @pytest.fixture(scope="module")
@@ -101,9 +112,9 @@ def test_a_part_outside_the_travel_or_the_banks_head_range_is_refused(setup):
     prog = read_gcode("G21 G90\nG0 X0 Y0\nM3 F1500\nG1 X10 Y0\nM5\n")
     with pytest.raises(InputError, match=r"part\.offset.*inside the travel"):
         certify_part(sc, prog, offset=(0.695, 0.0), pair=pair)
-    # inside the travel (|x| <= 0.7 m) but beyond the bank's head range (|x| <= 0.055 m)
-    with pytest.raises(InputError, match=r"head range x in \[0\.05, 0\.06\] m"):
-        certify_part(sc, prog, offset=(0.05, 0.0), pair=pair)
+    # inside the travel (|x| <= 0.7 m) but beyond the bank's head range [-0.025, 0.02] m
+    with pytest.raises(InputError, match=r"head range x in \[0\.015, 0\.025\] m"):
+        certify_part(sc, prog, offset=(0.015, 0.0), pair=pair)
 
 
 def test_the_same_part_as_dxf_and_as_gcode_has_the_same_path_and_certificate(plate_pair):

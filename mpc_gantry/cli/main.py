@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from mpc_gantry.cli import campaign, certify, commissioning, margin, sets, simulate
+from mpc_gantry.cli import campaign, certify, commissioning, feed, margin, sets, simulate
 from mpc_gantry.cli.exit_codes import EXIT_FAIL, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_OK
 from mpc_gantry.errors import CacheError, InputError, NotCertifiableError
 
@@ -35,7 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--quiet", action="store_true", help="no progress output")
     sub = p.add_subparsers(dest="cmd", required=True)
-    for module in (sets, certify, margin, simulate, campaign, commissioning):
+    for module in (sets, certify, feed, margin, simulate, campaign, commissioning):
         module.register(sub)
     return p
 

@@ -80,8 +80,20 @@ def part_section(summary: dict[str, Any]) -> str:
     corners = table(
         ["contour", "corner [mm]", "turn [°]", "action", "allowance [µm]", "deviation [µm]",
          "within"], _corner_rows(part), (2, 4, 5))
+    feeds = ""
+    if part.get("fastest_feed"):
+        rows = [[escape(f["label"]), fmt_num(f["feed_m_s"] * 6e4 if f["feed_m_s"] else None,
+                                             fmt=".5g"),
+                 fmt_num(f["above_feed_m_s"] * 6e4 if f["above_feed_m_s"] else None, fmt=".5g"),
+                 escape(f["limited_by"]), str(len(f["trials"]))]
+                for f in part["fastest_feed"]]
+        feeds = ("<h3 id=\"fastest-feed\">Fastest certified feed (each trial designs its set "
+                 "bank for its feed and certifies the part; the answer passed, the trial 10 % "
+                 "above failed unless the speed limit was reached)</h3>"
+                 + table(["", "fastest certified [mm/min]", "failed above [mm/min]",
+                          "limited by", "trials"], rows, (1, 2, 4)))
     return (
-        '<h2 id="part">Part program</h2>' + head
+        '<h2 id="part">Part program</h2>' + head + feeds
         + "<h3>Contours (the tolerance is judged while the beam is on, against the programmed "
           "path)</h3>" + contours
         + "<h3>Corners (deviation: distance between the reference's corner and the programmed "

@@ -117,12 +117,16 @@ class PartCertification:
     reference : PartReference
     contours : list of ContourResult
     policy : CornerPolicy
+    fastest_feed : list of dict
+        The fastest certified feeds found for the part and its contours
+        (:func:`mpc_gantry.workflows.part_feed.fastest_feed`), when searched.
     """
 
     certification: Certification
     reference: PartReference
     contours: list[ContourResult] = field(default_factory=list)
     policy: CornerPolicy = field(default_factory=CornerPolicy)
+    fastest_feed: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def verdict(self) -> str:
@@ -141,6 +145,7 @@ class PartCertification:
                               "angle_rad": self.policy.angle},
             "beam_on_samples": int(np.sum(self.reference.beam_on)),
             "contours": [c.to_dict() for c in self.contours],
+            "fastest_feed": list(self.fastest_feed),
         }
         return s
 
