@@ -7,6 +7,10 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import math
+import os
+import re
+import shutil
+import subprocess
 from pathlib import Path
 
 import ezdxf
@@ -17,7 +21,9 @@ from mpc_gantry.errors import InputError
 from mpc_gantry.motion.corners import CornerPolicy
 from mpc_gantry.motion.dxf import read_dxf
 from mpc_gantry.motion.gcode import read_gcode
+from mpc_gantry.reports.certification import write_report
 from mpc_gantry.sets import get_pair
+from mpc_gantry.workflows.circular_test import FullCircle, circular_metrics, full_circles
 from mpc_gantry.workflows.part_certification import certify_part
 from mpc_gantry.workflows.runs import load_scenario_machine
 from mpc_gantry.workflows.scenario import load_scenario
@@ -130,3 +136,54 @@ def test_the_same_part_as_dxf_and_as_gcode_has_the_same_path_and_certificate(pla
         assert a.feed == pytest.approx(b.feed, rel=1e-12)
         assert a.achieved == pytest.approx(b.achieved, abs=1e-6)
         assert len(a.corners) == len(b.corners)
+
+
+def test_iso_230_4_metrics_of_hand_made_traces_are_exact():
+    c = FullCircle(0, (0.01, 0.02), 0.002, 1.0)
+    phi = np.linspace(0.0, 2 * np.pi, 721)[:-1]
+    ref = np.column_stack([0.01 + 0.002 * np.cos(phi), 0.02 + 0.002 * np.sin(phi)])
+    # a circle 3 um larger whose centre is 5 um off: F = 3 -+ 5 um, G = 0, offset 5 um
+    shifted = np.column_stack([0.01 + 5e-6 + 0.002003 * np.cos(phi),
+                               0.02 + 0.002003 * np.sin(phi)])
+    m = circular_metrics(c, shifted, ref)
+    assert m["samples"] == 720
+    assert m["F_max_m"] == pytest.approx(8e-6, abs=1e-11)
+    assert m["F_min_m"] == pytest.approx(-2e-6, abs=1e-11)
+    assert m["G_m"] == pytest.approx(0.0, abs=1e-12)
+    assert m["lsc_center_offset_m"] == pytest.approx(5e-6, rel=1e-6)
+    # an oval r = R + a cos(2 phi) about the nominal centre: G = 2 a, centred
+    oval = np.column_stack([0.01 + (0.002 + 4e-6 * np.cos(2 * phi)) * np.cos(phi),
+                            0.02 + (0.002 + 4e-6 * np.cos(2 * phi)) * np.sin(phi)])
+    m = circular_metrics(c, oval, ref)
+    assert m["G_m"] == pytest.approx(8e-6, rel=1e-6)
+    assert m["lsc_center_offset_m"] < 1e-12
+
+
+def test_the_plates_hole_is_its_one_full_circle_and_its_report_renders_in_chromium(
+        plate_pair, tmp_path):
+    dxf, nc, (c_dxf, _) = plate_pair
+    for prog in (dxf, nc):
+        (circ,) = full_circles(prog, OFFSET)  # the 2 mm corner radii are quarter arcs
+        assert circ.radius == pytest.approx(0.002, abs=1e-9)
+        assert circ.center == pytest.approx((0.006 + OFFSET[0], 0.006 + OFFSET[1]), abs=1e-9)
+    (m,) = c_dxf.summary()["part"]["circles"]
+    assert m["samples"] > 100
+    # the traced hole lies within the certified bound of the nominal circle
+    assert max(abs(m["F_max_m"]), abs(m["F_min_m"])) <= c_dxf.contours[0].certified_bound
+    assert 0.0 < m["G_m"] <= m["F_max_m"] - m["F_min_m"] + 1e-12
+    html, _ = write_report(c_dxf, tmp_path / "rep")
+    exe = shutil.which("chromium")
+    if exe is None:
+        pytest.fail("chromium not found on PATH (`.ci/run` installs it: apt-get install chromium)")
+    r = subprocess.run(
+        [exe, "--headless", "--disable-gpu", "--no-sandbox", "--disable-dev-shm-usage",
+         "--no-first-run", "--disable-extensions", f"--user-data-dir={tmp_path / 'profile'}",
+         "--dump-dom", html.as_uri()],
+        capture_output=True, text=True, timeout=120, cwd=tmp_path,
+        env=dict(os.environ, HOME=str(tmp_path)), check=False)
+    assert r.returncode == 0, r.stderr[-2000:]
+    tot = re.search(r'<body[^>]*data-plots-total="(\d+)"', r.stdout)
+    ok = re.search(r'<body[^>]*data-plots-loaded="(\d+)"', r.stdout)
+    assert tot and ok and int(ok.group(1)) == int(tot.group(1)) >= 2
+    assert 'data-plot="part"' in r.stdout and 'id="circles"' in r.stdout
+    assert "Circular deviation G" in r.stdout

@@ -41,7 +41,7 @@ from mpc_gantry.fileio import jsonable, replace_dir_atomic
 from mpc_gantry.reports.certification_plots import make_plots
 from mpc_gantry.reports.html import escape, fmt_num, ok_cell, page, table
 from mpc_gantry.reports.outdir import check_out_dir
-from mpc_gantry.reports.part import part_section
+from mpc_gantry.reports.part import part_plots, part_section
 from mpc_gantry.reports.plots import Plot, figure_html
 
 if TYPE_CHECKING:
@@ -602,7 +602,9 @@ def write_report(cert: Any, out_dir: str | os.PathLike[str]) -> tuple[Path, Path
     validate_summary(summary)
     text_json = json.dumps(summary, indent=2, allow_nan=False) + "\n"
     base = getattr(cert, "certification", cert)
-    plots = make_plots(base)
+    # a part's drawing and ISO 230-4 table replace the path and ballbar plots of a test path
+    part = part_plots(cert)
+    plots = make_plots(base, skip=("path", "ballbar") if part else ()) + part
     text_html = render_html(base, summary, plots)
 
     replace_dir_atomic(

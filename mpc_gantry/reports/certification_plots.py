@@ -534,7 +534,7 @@ PLOTS: tuple[tuple[str, str], ...] = (
 )
 
 
-def make_plots(cert: Any) -> list[Plot]:
+def make_plots(cert: Any, skip: tuple[str, ...] = ()) -> list[Plot]:
     """Render every applicable plot of the report, in the order of :data:`PLOTS`.
 
     Plots that do not apply (the ballbar plot of a path without arcs, the comparison without
@@ -544,6 +544,9 @@ def make_plots(cert: Any) -> list[Plot]:
     ----------
     cert : Certification
         The outcome of :func:`mpc_gantry.workflows.certification.certify`.
+    skip : tuple of str
+        Ids of :data:`PLOTS` to leave out (a part's report replaces ``path`` and ``ballbar`` by
+        its drawing and its ISO 230-4 table).
 
     Returns
     -------
@@ -551,6 +554,8 @@ def make_plots(cert: Any) -> list[Plot]:
     """
     out = []
     for pid, fname in PLOTS:
+        if pid in skip:
+            continue
         fn: Callable[[Any], _Drawn | None] = globals()[fname]
         made = fn(cert)
         if made is None:

@@ -1,7 +1,9 @@
-"""The part-program section of a certification report: per contour the feed, the certified
-bound, the achieved error, and every corner's deviation beside its allowance
-(docs/part_programs.md, "Certifying a part"). Rendering only: the numbers come from
-``summary.json``'s ``part`` (:class:`mpc_gantry.workflows.part_certification.PartCertification`).
+"""The part-program section of a certification report: the part drawn with its contours (rapids
+dashed) and the achieved error as a colour along the cut, per contour the feed, the certified
+bound and the achieved error, every corner's deviation beside its allowance, and the ISO 230-4
+metrics of every full circle (docs/part_programs.md, "Certifying a part"). Rendering only: the
+numbers come from ``summary.json``'s ``part``
+(:class:`mpc_gantry.workflows.part_certification.PartCertification`).
 """
 
 from __future__ import annotations
@@ -9,9 +11,77 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from mpc_gantry.reports.html import escape, fmt_num, ok_cell, table
+import numpy as np
 
-__all__ = ["part_section"]
+from mpc_gantry.reports.html import escape, fmt_num, ok_cell, table
+from mpc_gantry.reports.plots import Plot, figure_png, new_figure
+
+__all__ = ["part_plots", "part_section"]
+
+UM = 1e-6
+
+
+def part_plots(pc: Any) -> list[Plot]:
+    """The drawing of the part (a list with one :class:`Plot`; empty for a non-part
+    certificate).
+
+    Parameters
+    ----------
+    pc : PartCertification or Certification
+        The certificate; only a part's has a drawing.
+    """
+    ref = getattr(pc, "reference", None)
+    if ref is None:
+        return []
+    from matplotlib.collections import LineCollection
+
+    tool = np.asarray(pc.certification.result.tool)
+    errs = ref.contour_errors(tool)
+    fig = new_figure(7.5, 5.0)
+    ax = fig.add_subplot()
+    for i, plan in enumerate(ref.plans):
+        path = plan.programmed
+        pts = path.point(np.linspace(0.0, path.length, max(50, 20 * len(path.segments))))
+        cut = ref.program.moves[i].cut
+        ax.plot(pts[:, 0] * 1e3, pts[:, 1] * 1e3, color="0.55" if cut else "0.7",
+                lw=0.8, ls="-" if cut else "--", label=None)
+    vmax = max((float(e.max()) for e in errs.values() if e.size), default=0.0) / UM
+    lc = None
+    for i, e in errs.items():
+        q = tool[(ref.move == i)] * 1e3
+        if q.shape[0] < 2:
+            continue
+        segs = np.stack([q[:-1], q[1:]], axis=1)
+        lc = LineCollection(list(segs), cmap="viridis", linewidths=1.6)
+        lc.set_array(0.5 * (e[:-1] + e[1:]) / UM)
+        lc.set_clim(0.0, max(vmax, 1e-3))
+        ax.add_collection(lc)
+    if lc is not None:
+        fig.colorbar(lc, ax=ax, label="distance from the programmed contour [µm]")
+    ax.plot([], [], color="0.7", ls="--", lw=0.8, label="rapid (beam off)")
+    ax.plot([], [], color="0.55", lw=0.8, label="programmed contour")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (head axis) [mm]")
+    ax.set_ylabel("y (beam axis) [mm]")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    cap = ("The part as programmed (grey; rapids dashed) and the tool point of the run while the "
+           "beam was on, coloured by its distance from the programmed contour (the achieved "
+           f"error; worst {vmax:.4g} µm).")
+    return [Plot(id="part", title="The part and the achieved error along the cut", caption=cap,
+                 png=figure_png(fig))]
+
+
+def _circle_rows(part: dict[str, Any]) -> list[list[str]]:
+    rows = []
+    for c in part.get("circles", []):
+        rows.append([
+            f"({fmt_num(c['center_m'][0], 1e3)}, {fmt_num(c['center_m'][1], 1e3)})",
+            fmt_num(2e3 * c["radius_m"]), str(c["samples"]),
+            fmt_num(c["F_max_m"], 1 / UM), fmt_num(c["F_min_m"], 1 / UM),
+            fmt_num(c["G_m"], 1 / UM), fmt_num(c["lsc_center_offset_m"], 1 / UM),
+        ])
+    return rows
 
 
 def _contour_rows(part: dict[str, Any]) -> list[list[str]]:
@@ -92,8 +162,19 @@ def part_section(summary: dict[str, Any]) -> str:
                  "above failed unless the speed limit was reached)</h3>"
                  + table(["", "fastest certified [mm/min]", "failed above [mm/min]",
                           "limited by", "trials"], rows, (1, 2, 4)))
+    circles = ""
+    if part.get("circles"):
+        circles = (
+            "<h3 id=\"circles\">Circles: ISO 230-4 metrics</h3><p class='key'>Radial "
+            "deviation F: largest and smallest r − R of the traced points, r measured from the "
+            "nominal centre. Circular deviation G: max r − min r, r measured from the centre of "
+            "the least-squares circle of the traced points (Kasa's fit). Hysteresis H is not "
+            "given: each circle is cut in one direction.</p>"
+            + table(["centre [mm]", "diameter [mm]", "samples", "F max [µm]", "F min [µm]",
+                     "G [µm]", "LSC centre offset [µm]"], _circle_rows(part),
+                    (1, 2, 3, 4, 5, 6)))
     return (
-        '<h2 id="part">Part program</h2>' + head + feeds
+        '<h2 id="part">Part program</h2>' + head + feeds + circles
         + "<h3>Contours (the tolerance is judged while the beam is on, against the programmed "
           "path)</h3>" + contours
         + "<h3>Corners (deviation: distance between the reference's corner and the programmed "

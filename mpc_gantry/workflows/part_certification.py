@@ -36,6 +36,7 @@ from mpc_gantry.workflows.certification import (
     judge,
     replace_tolerance,
 )
+from mpc_gantry.workflows.circular_test import circular_metrics, full_circles
 from mpc_gantry.workflows.runs import (
     build_limits,
     build_plant,
@@ -146,8 +147,20 @@ class PartCertification:
             "beam_on_samples": int(np.sum(self.reference.beam_on)),
             "contours": [c.to_dict() for c in self.contours],
             "fastest_feed": list(self.fastest_feed),
+            "circles": self.circles(),
         }
         return s
+
+    def circles(self) -> list[dict[str, Any]]:
+        """ISO 230-4 metrics of every full circle of the part (docs/part_programs.md)."""
+        ref = self.reference
+        tool = np.asarray(self.certification.result.tool)
+        p = np.asarray(ref.trajectory.p)
+        out = []
+        for c in full_circles(ref.program, ref.offset):
+            m = (ref.move == c.move) & ref.beam_on
+            out.append(circular_metrics(c, tool[m], p[m]))
+        return out
 
 
 def check_part_placement(ref: PartReference, machine: Machine, pair: SetPair | None) -> None:
