@@ -187,3 +187,23 @@ def test_the_plates_hole_is_its_one_full_circle_and_its_report_renders_in_chromi
     assert tot and ok and int(ok.group(1)) == int(tot.group(1)) >= 2
     assert 'data-plot="part"' in r.stdout and 'id="circles"' in r.stdout
     assert "Circular deviation G" in r.stdout
+
+
+def test_the_shipped_sample_plate_certifies_a_short_version_its_first_hole_and_inclined_slot(
+        setup):
+    sc, pair = setup
+    plate = read_gcode(PARTS / "sample_plate.nc")
+    hole = dataclasses.replace(plate, moves=(plate.moves[0],))
+    slot = dataclasses.replace(plate, moves=(plate.moves[6],))
+    # placed inside the bank's head range [-25, 20] mm (hole x in [11, 19] mm, slot [91, 121])
+    c_hole = certify_part(sc, hole, offset=(-0.03, -0.015), pair=pair)
+    c_slot = certify_part(sc, slot, offset=(-0.11, -0.08), feed=0.05, pair=pair)
+    for pc in (c_hole, c_slot):
+        assert pc.verdict == "PASS", pc.certification.reasons
+        (c,) = pc.contours
+        assert 0.0 < c.achieved <= c.certified_bound <= sc.tolerance.eps_c
+    # the slot's words leave kinks of 5e-7 rad: passed at speed, only the lead-in stops
+    assert [round(math.degrees(abs(k.turn))) for k in c_slot.contours[0].corners] == [90]
+    (m,) = c_hole.summary()["part"]["circles"]
+    assert m["radius_m"] == pytest.approx(0.004, abs=1e-9)
+    assert max(abs(m["F_max_m"]), abs(m["F_min_m"])) <= c_hole.contours[0].certified_bound
