@@ -102,6 +102,7 @@ def test_a_square_part_certifies_per_contour_with_its_blends_counted(square_cert
     assert sq.certified_bound == pytest.approx(bound + ALLOW, rel=1e-12)
     assert arc.corner_deviation == 0.0 and arc.certified_bound == bound
     assert sq.feed == arc.feed == 0.05  # the override, not the program's F1500 (0.025 m/s)
+    assert sq.max_speed == pytest.approx(0.05, rel=1e-6)  # reached on the 10 mm sides
     for c in pc.contours:
         assert 0.0 < c.achieved <= c.certified_bound
     # the achieved error is the beam-on tool points' distance from the programmed path

@@ -50,7 +50,7 @@ class PartReference:
     feeds : tuple of float or None
         Feed [m/s] each move was time-parameterised with (None: a rapid at the per-axis limits).
     move : ndarray of int, shape (K+1,)
-        Move of each sample (a rest sample joining two moves belongs to the later one).
+        Move of each sample (the sample shared by two runs belongs to the earlier one).
     beam_on : ndarray of bool, shape (K+1,)
         Samples of a cut move (its rest samples at both ends included: the beam is on there).
     stops : ndarray of int
@@ -219,11 +219,9 @@ def build_part_reference(
     traj.check()
     move = np.concatenate(move_of)
     cut = np.array([m.cut for m in program.moves], dtype=bool)
+    # each run keeps its own leading and trailing rest samples (the shared one stays with the
+    # earlier run), so a cut's rest samples at both ends are beam-on samples of that cut
     beam = cut[move]
-    # the rest sample that ends a cut move has the beam on too
     ends = np.array(stop_at, dtype=np.int64)
-    for k in ends:
-        if k > 0 and cut[move[k - 1]]:
-            beam[k] = True
     return PartReference(program=program, offset=off, trajectory=traj, plans=tuple(plans),
                          feeds=feeds, move=move, beam_on=beam, stops=ends)

@@ -462,12 +462,39 @@ class ToolPath:
         idx = np.clip(idx, 0, len(self.segments) - 1)
         return s_arr, idx, s_arr - self.breaks[idx]
 
+    def _groups(self, idx: NDArray[np.int64]) -> list[tuple[int, NDArray[np.int64]]]:
+        """(segment, positions) of every segment in ``idx``: one stable sort, so that the cost is
+        linear in the number of points and segments (not their product)."""
+        order = np.argsort(idx, kind="stable")
+        uniq, first = np.unique(idx[order], return_index=True)
+        last = np.append(first[1:], order.size)
+        return [(int(u), order[a:b]) for u, a, b in zip(uniq, first, last, strict=True)]
+
     def _eval(self, s: ArrayLike, what: str, width: int) -> FloatArray:
         s_arr, idx, s_loc = self.locate(s)
         out = np.empty((s_arr.size, width)) if width else np.empty(s_arr.size)
-        for i in np.unique(idx):
-            m = idx == i
-            out[m] = getattr(self.segments[i], what)(s_loc[m])
+        for i, sel in self._groups(idx):
+            out[sel] = getattr(self.segments[i], what)(s_loc[sel])
+        return out
+
+    def segment_distance(self, points: ArrayLike, s: ArrayLike) -> FloatArray:
+        """Exact distance [m] of each point to the segment holding its arc length ``s``: an
+        upper bound on :meth:`distance`, in time linear in the points and segments.
+
+        Parameters
+        ----------
+        points : array_like, shape (n, 2)
+            Positions (x, y) [m].
+        s : array_like, shape (n,)
+            Arc length [m] along the path of the point each position should be.
+        """
+        q = np.atleast_2d(np.asarray(points, dtype=float))
+        _, idx, _ = self.locate(s)
+        if q.shape != (idx.size, 2):
+            raise InputError("points", q.shape, f"an array of shape ({idx.size}, 2) in m")
+        out = np.empty(idx.size)
+        for i, sel in self._groups(idx):
+            out[sel] = self.segments[i].distance(q[sel])
         return out
 
     def point(self, s: ArrayLike) -> FloatArray:

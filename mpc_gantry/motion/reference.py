@@ -240,7 +240,9 @@ class Trajectory:
                     out.append(
                         (f"trajectory.p[{k}, {i}]", float(self.p[k, i]), f"in [{lo}, {hi}] m")
                     )
-        dist = self.path.distance(self.p)
+        # against the segment each sample's arc length lies on: an upper bound on the distance to
+        # the path, so nothing off the path can pass, in linear time
+        dist = self.path.segment_distance(self.p, self.s)
         k = int(np.argmax(dist))
         if dist[k] > ON_PATH_TOL:
             out.append(

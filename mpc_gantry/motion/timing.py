@@ -120,8 +120,10 @@ def _interval_geometry(
     t_b = np.empty((J, 2))
     c_a = np.empty((J, 2))
     c_b = np.empty((J, 2))
+    # seg_of is sorted: each segment's intervals are one slice (linear in segments + intervals)
+    starts = np.searchsorted(seg_of, np.arange(len(path.segments) + 1))
     for k, seg in enumerate(path.segments):
-        m = seg_of == k
+        m = slice(int(starts[k]), int(starts[k + 1]))
         sa = s[:-1][m] - path.breaks[k]
         sb = s[1:][m] - path.breaks[k]
         for t_arr, c_arr, sl in ((t_a, c_a, sa), (t_b, c_b, sb)):

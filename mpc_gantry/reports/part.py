@@ -92,6 +92,7 @@ def _contour_rows(part: dict[str, Any]) -> list[list[str]]:
         rows.append([
             str(k + 1), escape(c["origin"]),
             f"{fmt_num(c['feed_m_s'] * 6e4, fmt='.5g')} ({fmt_num(c['feed_m_s'], fmt='.4g')})",
+            fmt_num(c.get("max_speed_m_s", math.nan) * 6e4, fmt=".5g"),
             fmt_num(c["length_m"], 1e3), f"{n_stop} / {n_blend}",
             fmt_num(c["corner_deviation_m"], 1e6),
             fmt_num(c["certified_bound_m"], 1e6), fmt_num(c["drawing_bound_m"], 1e6),
@@ -143,10 +144,10 @@ def part_section(summary: dict[str, Any]) -> str:
         ["beam-on samples judged", str(part["beam_on_samples"])],
     ])
     contours = table(
-        ["#", "contour", "feed [mm/min] ([m/s])", "length [mm]", "corners stop / blend",
-         "corner deviation [µm]", "certified bound [µm]", "bound vs drawing [µm]",
-         "achieved [µm]", "achieved ≤ bound"],
-        _contour_rows(part), (2, 3, 5, 6, 7, 8))
+        ["#", "contour", "feed [mm/min] ([m/s])", "fastest reference [mm/min]", "length [mm]",
+         "corners stop / blend", "corner deviation [µm]", "certified bound [µm]",
+         "bound vs drawing [µm]", "achieved [µm]", "achieved ≤ bound"],
+        _contour_rows(part), (2, 3, 4, 6, 7, 8, 9))
     corners = table(
         ["contour", "corner [mm]", "turn [°]", "action", "allowance [µm]", "deviation [µm]",
          "within"], _corner_rows(part), (2, 4, 5))

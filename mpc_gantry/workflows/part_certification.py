@@ -81,6 +81,9 @@ class ContourResult:
         Largest distance of a beam-on tool point of the run to the programmed path [m].
     samples : int
         Beam-on samples judged.
+    max_speed : float
+        Largest speed of the contour's reference [m/s]: below ``feed`` where the path is too
+        short or too curved for it, or the per-axis limits cap it.
     """
 
     move: int
@@ -93,6 +96,7 @@ class ContourResult:
     drawing_bound: float
     achieved: float
     samples: int
+    max_speed: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         """The contour's entry of ``summary.json``'s ``part.contours``."""
@@ -101,6 +105,7 @@ class ContourResult:
             "length_m": self.length, "corner_deviation_m": self.corner_deviation,
             "certified_bound_m": self.certified_bound, "drawing_bound_m": self.drawing_bound,
             "achieved_m": self.achieved, "samples": self.samples,
+            "max_speed_m_s": self.max_speed,
             "corners": [{"point_m": list(c.point), "turn_rad": c.turn, "action": c.action,
                          "reason": c.reason, "allowance_m": c.allowance,
                          "deviation_m": c.deviation} for c in self.corners],
@@ -201,6 +206,8 @@ def check_part_placement(ref: PartReference, machine: Machine, pair: SetPair | N
 def _contours(ref: PartReference, tool: Any, bound: float) -> list[ContourResult]:
     errs = ref.contour_errors(tool)
     prog = ref.program
+    v = np.asarray(ref.trajectory.v)
+    speed = np.hypot(v[:, 0], v[:, 1])
     out = []
     for i in ref.contours:
         plan = ref.plans[i]
@@ -212,7 +219,8 @@ def _contours(ref: PartReference, tool: Any, bound: float) -> list[ContourResult
             move=i, origin=prog.moves[i].origin, feed=feed, length=plan.programmed.length,
             corners=plan.corners, corner_deviation=dev, certified_bound=bound + dev,
             drawing_bound=bound + dev + prog.max_deviation,
-            achieved=float(np.max(e)) if e.size else 0.0, samples=int(e.size)))
+            achieved=float(np.max(e)) if e.size else 0.0, samples=int(e.size),
+            max_speed=float(np.max(speed[ref.move == i]))))
     return out
 
 
