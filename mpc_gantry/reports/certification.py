@@ -604,7 +604,7 @@ def write_report(cert: Any, out_dir: str | os.PathLike[str]) -> tuple[Path, Path
     base = getattr(cert, "certification", cert)
     # a part's drawing and ISO 230-4 table replace the path and ballbar plots of a test path
     part = part_plots(cert)
-    plots = make_plots(base, skip=("path", "ballbar") if part else ()) + part
+    plots = (make_plots(base, skip=("path", "ballbar")) if part else make_plots(base)) + part
     text_html = render_html(base, summary, plots)
 
     replace_dir_atomic(
