@@ -197,8 +197,8 @@ def test_the_shipped_sample_plate_certifies_a_short_version_its_first_hole_and_i
     hole = dataclasses.replace(plate, moves=(plate.moves[0],))
     slot = dataclasses.replace(plate, moves=(plate.moves[6],))
     # placed inside the bank's head range [-25, 20] mm (hole x in [11, 19] mm, slot [91, 121])
-    c_hole = certify_part(sc, hole, offset=(-0.03, -0.015), pair=pair)
-    c_slot = certify_part(sc, slot, offset=(-0.11, -0.08), feed=0.05, pair=pair)
+    c_hole = certify_part(sc, hole, offset=(-0.03, -0.015), feed=0.05, pair=pair)
+    c_slot = certify_part(sc, slot, offset=(-0.11, -0.08), feed=0.1, pair=pair)
     for pc in (c_hole, c_slot):
         assert pc.verdict == "PASS", pc.certification.reasons
         (c,) = pc.contours
