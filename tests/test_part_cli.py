@@ -105,3 +105,19 @@ def test_the_command_line_certifies_a_part_scenario_and_writes_its_contours(tmp_
     assert "certified bound" in text and "lines 4-5" in text
     html = (out / "report.html").read_text()
     assert 'id="part"' in html and "bound vs drawing" in html
+
+
+def test_a_scenario_that_fixes_its_bank_range_keeps_it_and_refuses_a_part_outside_it(
+        tmp_path, capsys):
+    text = TINY.read_text().replace("[sets]\n", "[sets]\nsegments = { lo = 0.02, hi = 0.03 }\n")
+    (tmp_path / "part_tiny.nc").write_text((DATA / "part_tiny.nc").read_text())
+    f = tmp_path / "fixed.toml"
+    f.write_text(text)
+    sc = part_scenario(load_scenario(f), eps_c=1e-3)
+    assert (sc.sets.seg_lo, sc.sets.seg_hi) == (0.02, 0.03)
+    # the L at x in [10, 15] mm is refused before any set is built
+    rc = main(["certify", str(f), "--out", str(tmp_path / "out"), "--cache",
+               str(tmp_path / "cache")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "head range" in err and "[0.02, 0.03] m" in err
+    assert not (tmp_path / "cache").exists()

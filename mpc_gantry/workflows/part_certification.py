@@ -168,7 +168,8 @@ class PartCertification:
         return out
 
 
-def check_part_placement(ref: PartReference, machine: Machine, pair: SetPair | None) -> None:
+def check_part_placement(ref: PartReference, machine: Machine,
+                         head: tuple[float, float] | None) -> None:
     """Refuse a part outside the machine's travel or outside the head range the bank covers.
 
     Parameters
@@ -177,8 +178,9 @@ def check_part_placement(ref: PartReference, machine: Machine, pair: SetPair | N
         The placed part's reference.
     machine : Machine
         Its travel ranges (the tool point's workspace).
-    pair : SetPair, optional
-        The bank: its head-position segment range must hold the part's head extent.
+    head : (float, float), optional
+        The bank's head-position segment range [m] (the scenario's ``sets.segments``, or a given
+        pair's grid): it must hold the part's head extent.
 
     Raises
     ------
@@ -195,11 +197,11 @@ def check_part_placement(ref: PartReference, machine: Machine, pair: SetPair | N
             f"a placement inside the travel x in [{x0:g}, {x1:g}] m, y in [{y0:g}, {y1:g}] m "
             f"(the part spans x in [{lo[0]:.6g}, {hi[0]:.6g}] m, y in [{lo[1]:.6g}, "
             f"{hi[1]:.6g}] m)")
-    if pair is not None and (lo[0] < pair.grid.lo or hi[0] > pair.grid.hi):
+    if head is not None and (lo[0] < head[0] or hi[0] > head[1]):
         raise InputError(
             "part.offset", list(ref.offset),
             f"a part whose head range x in [{lo[0]:.6g}, {hi[0]:.6g}] m lies inside the head "
-            f"range the set bank covers, [{pair.grid.lo:g}, {pair.grid.hi:g}] m (the "
+            f"range the set bank covers, [{head[0]:g}, {head[1]:g}] m (the "
             "scenario's sets.segments); place it there or bank the part's range")
 
 
@@ -311,7 +313,8 @@ def certify_part(
     ref = build_part_reference(program, build_limits(sc), sc.Ts, pol, offset=offset, feed=feed,
                                feed_scale=feed_scale)
     timings["trajectory"] = time.perf_counter() - t0
-    check_part_placement(ref, machine, None)
+    # before any set is built: the bank will cover the scenario's segment range
+    check_part_placement(ref, machine, (sc.sets.seg_lo, sc.sets.seg_hi))
     t0 = time.perf_counter()
     if pair is None:
         pair, origin = get_pair(sc, machine, cache_dir, progress=lambda m: say(m, 0, 0))
@@ -321,7 +324,7 @@ def certify_part(
             raise InputError("pair", pair.key, f"the scenario's set pair (design key {key})")
         origin = "given by the caller"
     timings["sets"] = time.perf_counter() - t0
-    check_part_placement(ref, machine, pair)
+    check_part_placement(ref, machine, (pair.grid.lo, pair.grid.hi))
     traj = ref.trajectory
     bound, kind = contour_bound_for_path(pair.bounds, traj.path)
     t0 = time.perf_counter()
@@ -376,7 +379,8 @@ def part_scenario(
     corner_tolerance: float | None = None,
 ) -> Scenario:
     """A part scenario from ``base`` with the given fields replaced (the command line's
-    ``certify --part``); the bank's head range is chosen again from the placed part.
+    ``certify --part``); for a new part or placement the bank's head range is chosen again from
+    the placed part, otherwise ``base``'s range (chosen from its part, or fixed) is kept.
 
     Parameters
     ----------
@@ -423,11 +427,15 @@ def part_scenario(
     CornerPolicy(params["corners"], params["corner_tolerance"], params["corner_angle"])
     prog = read_part(params["file"], feed=params["feed"], lead_in=params["lead_in"],
                      field="--part")
-    lo, hi = head_range(prog, params["offset"])
     stem = Path(params["file"]).stem
-    width = (base.sets.seg_hi - base.sets.seg_lo) / base.sets.seg_count
-    sets = dataclasses.replace(base.sets, seg_lo=lo, seg_hi=hi,
-                               seg_count=max(1, math.ceil((hi - lo) / width - 1e-9)))
+    sets = base.sets
+    if part is not None or offset is not None or base.path.kind != "part":
+        # a new part or placement: its own head range, at the base bank's segment width (a part
+        # scenario's own range, chosen or fixed in its file, is kept otherwise)
+        lo, hi = head_range(prog, params["offset"])
+        width = (base.sets.seg_hi - base.sets.seg_lo) / base.sets.seg_count
+        sets = dataclasses.replace(base.sets, seg_lo=lo, seg_hi=hi,
+                                   seg_count=max(1, math.ceil((hi - lo) / width - 1e-9)))
     sc = dataclasses.replace(base, path=PathSpec(kind="part", params=params), sets=sets,
                              name=f"{base.name}-{re.sub(r'[^A-Za-z0-9_.-]', '_', stem)}")
     if eps_c is not None:
