@@ -63,3 +63,18 @@ def test_the_report_shows_the_fastest_feed(searched):
     _, out = searched
     html = (out / "rep" / "report.html").read_text()
     assert 'id="fastest-feed"' in html and "tolerance" in html
+
+
+def test_a_contour_is_searched_as_a_program_of_its_own():
+    from mpc_gantry.errors import InputError
+    from mpc_gantry.motion.gcode import read_gcode
+    from mpc_gantry.workflows.part_feed import contour_program
+
+    prog = read_gcode(Path(__file__).parent.parent / "scenarios" / "parts" / "sample_plate.nc")
+    one = contour_program(prog, 6)
+    assert one.moves == (prog.moves[6],) and one.start == prog.moves[6].start
+    assert one.max_deviation == prog.max_deviation  # the reader's share stays in its bound
+    with pytest.raises(InputError, match="cut move"):
+        contour_program(prog, 1)  # a rapid
+    with pytest.raises(InputError, match="move index"):
+        contour_program(prog, 17)
