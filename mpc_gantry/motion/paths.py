@@ -348,6 +348,11 @@ class ToolPath:
     segments : sequence of Line or Arc
         At least one segment; each must start within :data:`JOIN_TOL` (1e-12 m) of where the
         previous one ends.
+    corner_tol : float
+        Tangent-direction change [rad] above which a joint is a corner; default
+        :data:`CORNER_TOL` (1e-9 rad). A part program passes its stated corner angle
+        (:data:`mpc_gantry.motion.corners.CORNER_ANGLE`, docs/part_programs.md): the rounding kinks
+        of its words are not corners there.
 
     Attributes
     ----------
@@ -356,7 +361,10 @@ class ToolPath:
         Cumulative arc length [m] at the segment boundaries (``breaks[0] = 0``).
     corners : tuple of int
         Indices ``i`` of joints (between segment ``i-1`` and ``i``) where the tangent direction
-        jumps by more than :data:`CORNER_TOL`: the feed must stop there.
+        jumps by more than ``corner_tol``: the feed must stop there.
+    turns : tuple of float
+        Signed tangent-direction change [rad] at every joint ``i = 1 .. n_segments - 1``
+        (entry ``i - 1``; positive turning left).
     curvature_breaks : tuple of int
         Joints where the signed curvature jumps (includes every corner); a jerk-limited profile
         must stop there too, since the acceleration would jump otherwise.
@@ -368,7 +376,8 @@ class ToolPath:
         consecutive segments.
     """
 
-    def __init__(self, segments: Sequence[Segment]):
+    def __init__(self, segments: Sequence[Segment], corner_tol: float = CORNER_TOL):
+        tol = check_number("corner_tol", corner_tol, unit="rad", low=0.0)
         segs = tuple(segments)
         if len(segs) == 0:
             raise InputError("path.segments", segments, "at least one Line or Arc")
@@ -377,6 +386,7 @@ class ToolPath:
                 raise InputError(f"path.segments[{i}]", seg, "a Line or an Arc")
         corners: list[int] = []
         kbreaks: list[int] = []
+        turns: list[float] = []
         for i in range(1, len(segs)):
             prev, cur = segs[i - 1], segs[i]
             gap = float(np.hypot(*(cur.start - prev.end)))
@@ -392,7 +402,8 @@ class ToolPath:
             turn = math.atan2(
                 t_prev[0] * t_cur[1] - t_prev[1] * t_cur[0], float(t_prev @ t_cur)
             )
-            if abs(turn) > CORNER_TOL:
+            turns.append(turn)
+            if abs(turn) > tol:
                 corners.append(i)
                 kbreaks.append(i)
                 continue
@@ -404,6 +415,8 @@ class ToolPath:
         self.breaks: FloatArray = np.concatenate([[0.0], np.cumsum([g.length for g in segs])])
         self.corners: tuple[int, ...] = tuple(corners)
         self.curvature_breaks: tuple[int, ...] = tuple(kbreaks)
+        self.turns: tuple[float, ...] = tuple(turns)
+        self.corner_tol: float = tol
 
     def __repr__(self) -> str:
         return f"ToolPath({len(self.segments)} segments, length={self.length:.6g} m)"
@@ -449,12 +462,39 @@ class ToolPath:
         idx = np.clip(idx, 0, len(self.segments) - 1)
         return s_arr, idx, s_arr - self.breaks[idx]
 
+    def _groups(self, idx: NDArray[np.int64]) -> list[tuple[int, NDArray[np.int64]]]:
+        """(segment, positions) of every segment in ``idx``: one stable sort, so that the cost is
+        linear in the number of points and segments (not their product)."""
+        order = np.argsort(idx, kind="stable")
+        uniq, first = np.unique(idx[order], return_index=True)
+        last = np.append(first[1:], order.size)
+        return [(int(u), order[a:b]) for u, a, b in zip(uniq, first, last, strict=True)]
+
     def _eval(self, s: ArrayLike, what: str, width: int) -> FloatArray:
         s_arr, idx, s_loc = self.locate(s)
         out = np.empty((s_arr.size, width)) if width else np.empty(s_arr.size)
-        for i in np.unique(idx):
-            m = idx == i
-            out[m] = getattr(self.segments[i], what)(s_loc[m])
+        for i, sel in self._groups(idx):
+            out[sel] = getattr(self.segments[i], what)(s_loc[sel])
+        return out
+
+    def segment_distance(self, points: ArrayLike, s: ArrayLike) -> FloatArray:
+        """Exact distance [m] of each point to the segment holding its arc length ``s``: an
+        upper bound on :meth:`distance`, in time linear in the points and segments.
+
+        Parameters
+        ----------
+        points : array_like, shape (n, 2)
+            Positions (x, y) [m].
+        s : array_like, shape (n,)
+            Arc length [m] along the path of the point each position should be.
+        """
+        q = np.atleast_2d(np.asarray(points, dtype=float))
+        _, idx, _ = self.locate(s)
+        if q.shape != (idx.size, 2):
+            raise InputError("points", q.shape, f"an array of shape ({idx.size}, 2) in m")
+        out = np.empty(idx.size)
+        for i, sel in self._groups(idx):
+            out[sel] = self.segments[i].distance(q[sel])
         return out
 
     def point(self, s: ArrayLike) -> FloatArray:

@@ -263,8 +263,9 @@ def _plot_ballbar(cert: Any) -> _Drawn | None:
     arc = max(arcs, key=lambda a: a.length)
     c = np.asarray(arc.center)
     # samples whose reference lies on this arc (by arc length)
-    segs = list(traj.path.segments)
-    i = segs.index(arc)
+    # by identity: the segments' dataclass equality compares numpy arrays, and list.index would
+    # raise on the first other arc it compares
+    i = next(k for k, g in enumerate(traj.path.segments) if g is arc)
     s0, s1 = traj.path.breaks[i], traj.path.breaks[i + 1]
     sel = (np.asarray(traj.s) >= s0) & (np.asarray(traj.s) <= s1)
     rel = res.tool[sel] - c
@@ -533,7 +534,7 @@ PLOTS: tuple[tuple[str, str], ...] = (
 )
 
 
-def make_plots(cert: Any) -> list[Plot]:
+def make_plots(cert: Any, skip: tuple[str, ...] = ()) -> list[Plot]:
     """Render every applicable plot of the report, in the order of :data:`PLOTS`.
 
     Plots that do not apply (the ballbar plot of a path without arcs, the comparison without
@@ -543,6 +544,9 @@ def make_plots(cert: Any) -> list[Plot]:
     ----------
     cert : Certification
         The outcome of :func:`mpc_gantry.workflows.certification.certify`.
+    skip : tuple of str
+        Ids of :data:`PLOTS` to leave out (a part's report replaces ``path`` and ``ballbar`` by
+        its drawing and its ISO 230-4 table).
 
     Returns
     -------
@@ -550,6 +554,8 @@ def make_plots(cert: Any) -> list[Plot]:
     """
     out = []
     for pid, fname in PLOTS:
+        if pid in skip:
+            continue
         fn: Callable[[Any], _Drawn | None] = globals()[fname]
         made = fn(cert)
         if made is None:

@@ -266,6 +266,7 @@ def judge(
     pair: SetPair, res: SimulationResult, scenario: Scenario, bound: float,
     machine: Machine | None = None, plant_delay: int | None = None,
     plant_machine: Machine | None = None, plant_options: PlantOptions | None = None,
+    beam_on: Any = None,
 ) -> tuple[str, list[str]]:
     """PASS/FAIL and the reasons (every failed link is listed; PASS lists what was checked).
 
@@ -290,6 +291,9 @@ def judge(
     plant_options : PlantOptions, optional
         The plant's options: its drive forces must be covered by the declared detents and named
         forces (the readings are judged sample by sample in any case).
+    beam_on : array of bool, optional
+        Per sample, whether the beam is on (a part program): the achieved contour error is then
+        judged on those samples only; the sets, W and the head range on every sample.
 
     Returns
     -------
@@ -334,9 +338,15 @@ def judge(
     check(bool(np.all((xm >= x_range[0]) & (xm <= x_range[1]))),
           "head stayed inside the segment range the beam set covers",
           f"head left the segment range [{x_range[0]}, {x_range[1]}] m")
-    check(ach["max_contour_error_m"] <= bound,
-          f"achieved contour error {ach['max_contour_error_m'] * 1e3:.4g} mm <= certified bound",
-          f"achieved contour error {ach['max_contour_error_m'] * 1e3:.4g} mm EXCEEDS the "
+    where = ""
+    contour_max = ach["max_contour_error_m"]
+    if beam_on is not None:
+        on = np.asarray(beam_on, bool)
+        where = " on the beam-on samples"
+        contour_max = _worst(res.contour[on]) if np.any(on) else 0.0
+    check(contour_max <= bound,
+          f"achieved contour error{where} {contour_max * 1e3:.4g} mm <= certified bound",
+          f"achieved contour error{where} {contour_max * 1e3:.4g} mm EXCEEDS the "
           "certified bound (a toolbox defect: please report)")
     check(ach["max_abs_ex_m"] <= pair.bounds.ex and ach["max_abs_ey_m"] <= pair.bounds.ey,
           "achieved per-axis errors within the certified per-axis bounds",
