@@ -18,9 +18,10 @@ from mpc_gantry.workflows.scenario import load_scenario
 
 TINY = Path(__file__).parent / "data" / "part_tiny.toml"
 EPS_C = 0.15e-3
-# The blend's 79 um plus a controller bound that grows from 70.0 um (0.2 m/s) to 72.5 um
-# (0.5 m/s) crosses the 150 um tolerance between those feeds.
-ALLOW = 79e-6
+# The blend's 74 um plus a controller bound that grows from 75.0 um (0.2 m/s) to 77.6 um
+# (0.5 m/s; both with the 4.5 / 2.2 um intra-sample terms) crosses the 150 um tolerance between
+# those feeds.
+ALLOW = 74e-6
 
 
 @pytest.fixture(scope="module")
