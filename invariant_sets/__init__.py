@@ -14,6 +14,7 @@ Modules: :mod:`~invariant_sets.polytope` (the :class:`Polytope` API), :mod:`~inv
 (the array-level algorithms behind it: redundancy removal, Fourier–Motzkin, checked vertex
 enumeration), :mod:`~invariant_sets.system` (the problem class), :mod:`~invariant_sets.pre` (the
 predecessor operator), :mod:`~invariant_sets.rci` (the three algorithms),
+:mod:`~invariant_sets.switched` (one set per mode of a switched system, hand-over safe),
 :mod:`~invariant_sets.gains` (LQR and feedforward gains for the inner set),
 :mod:`~invariant_sets.mrpi` (outer approximation of the minimal RPI set),
 :mod:`~invariant_sets.verify` (the independent verifier, which shares no code with the
@@ -37,9 +38,10 @@ from .mrpi import MRPIResult, mrpi_outer
 from .polytope import DeadlineExceeded, Polytope
 from .pre import pre_box
 from .rci import RCIResult, grow_rci, max_rci, rpi_inner
+from .switched import SwitchedResult, chain_successors, rpi_switched
 from .system import LinearSystem
 from .verify import VerificationResult, verify_rci
-from .verify_witness import verify_rci_witness
+from .verify_witness import verify_handover_witness, verify_rci_witness
 
 __all__ = [
     "__version__",
@@ -51,7 +53,9 @@ __all__ = [
     "LinearSystem",
     "Polytope",
     "RCIResult",
+    "SwitchedResult",
     "VerificationResult",
+    "chain_successors",
     "check_certificate",
     "feedforward_gain",
     "grow_rci",
@@ -62,7 +66,9 @@ __all__ = [
     "pre_box",
     "read_bank",
     "rpi_inner",
+    "rpi_switched",
     "save_certificate",
+    "verify_handover_witness",
     "verify_rci",
     "verify_rci_witness",
     "write_bank",

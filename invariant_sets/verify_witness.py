@@ -42,7 +42,7 @@ from .verify import (
     _unit_rows,
 )
 
-__all__ = ["verify_rci_witness"]
+__all__ = ["verify_handover_witness", "verify_rci_witness"]
 
 
 #: Objectives solved together in one block-diagonal LP (separable: maximising the sum maximises
@@ -249,3 +249,89 @@ def verify_rci_witness(
                   S_margin=S_margin, input_violation=input_viol,
                   details={"method": "witness", "model_margins": model_margins,
                            "model_input_violations": model_violations})
+
+
+def verify_handover_witness(
+    A_from: ArrayLike,
+    b_from: ArrayLike,
+    A_to: ArrayLike,
+    b_to: ArrayLike,
+    system: Any,
+    witness: tuple[ArrayLike, ArrayLike],
+    C_A: ArrayLike | None = None,
+    C_b: ArrayLike | None = None,
+    tol: float = VERIFY_TOL,
+) -> VerificationResult:
+    """Check that the witness keeps every successor of ``C ∩ {A_from z <= b_from}`` inside
+    ``{A_to z <= b_to}``, for every disturbance and known input (a hand-over between two sets).
+
+    One LP per facet ``i`` of the target: ``max_{z in C ∩ P_from} A_to,i (F + G K) z + max_a
+    A_to,i (E_a + G K_a) a + h_W(A_to,i E_w) <= b_to,i`` (containment of the one-step image in a
+    polytope, facet by facet). The witness's admissibility (``U``, ``Y``) on ``C ∩ P_from`` is
+    checked by :func:`verify_rci_witness` on the source set with the same witness; together the
+    two say that one admissible input puts the successor in both sets.
+
+    Parameters
+    ----------
+    A_from, b_from : arrays (k, n), (k,)
+        Facets of the source set ``P_from`` (caller units).
+    A_to, b_to : arrays (l, n), (l,)
+        Facets of the target set ``P_to``.
+    system : LinearSystem or mapping
+        The model that acts during the step (the source's).
+    witness : (K, K_a)
+        The source's feedback ``u = K z + K_a a``.
+    C_A, C_b : arrays, optional
+        Reference domain of the source set.
+    tol : float
+        Pass threshold on every margin (distance on unit rows of the target).
+
+    Returns
+    -------
+    VerificationResult
+        ``worst_margin`` is the smallest facet margin of the target; ``details["method"]`` is
+        ``"handover"``.
+    """
+    t0 = time.perf_counter()
+    Af, bf = _unit_rows(A_from, b_from)
+    At, bt = _unit_rows(A_to, b_to)
+    n = Af.shape[1]
+    if At.shape[1] != n:
+        raise ValueError(f"A_to: got {At.shape[1]} columns; allowed: {n} (as A_from)")
+    (mdl,) = _as_models([system], n)
+    H_A, H_b = Af, bf
+    if C_A is not None and np.asarray(C_A).size:
+        CA, Cb = _unit_rows(C_A, np.asarray(C_b, float))
+        H_A, H_b = np.vstack([Af, CA]), np.concatenate([bf, Cb])
+    ((K, K_a),) = _gains([witness], 1, mdl.G.shape[1], n, mdl.E_a.shape[1])
+    n_lps = 2 * n
+
+    def result(passed: bool, msg: str, margin: float = -np.inf, **kw: Any) -> VerificationResult:
+        base: dict[str, Any] = dict(
+            passed=passed, worst_margin=margin, worst_vertex=None, worst_a=None,
+            worst_model=0, n_lps=n_lps, n_vertices=0, nonempty=True, bounded=True,
+            S_margin=np.nan, input_violation=np.nan, message=msg, tol=tol,
+            wall_time_s=time.perf_counter() - t0, details={"method": "handover"},
+        )
+        base.update(kw)
+        return VerificationResult(**base)
+
+    failure = _bounded_and_nonempty(H_A, H_b)
+    if failure is not None:
+        return result(False, failure[0], **failure[1])
+    z_part, status = _max_over_R(At @ (mdl.F + mdl.G @ K), H_A, H_b)
+    n_lps += At.shape[0]
+    if status != 0:
+        return result(False, f"FAIL: a hand-over LP did not solve (status {status})")
+    WA, Wb = _unit_rows(mdl.W_A, mdl.W_b)
+    h_W, status = _max_over_R(At @ mdl.E_w, WA, Wb)
+    n_lps += At.shape[0]
+    if status != 0:
+        return result(False, f"FAIL: W is empty or unbounded (LP status {status})")
+    margins = bt - (z_part + _max_over_box(At @ (mdl.E_a + mdl.G @ K_a), mdl.a_max) + h_W)
+    worst = float(np.min(margins))
+    if worst >= -tol:
+        return result(True, f"PASS (hand-over): worst margin {worst:.3g} over {At.shape[0]} "
+                            f"target facets", worst)
+    return result(False, f"FAIL (hand-over): the witness's successor leaves the target set by "
+                         f"{-worst:.3g} (facet {int(np.argmin(margins))})", worst)

@@ -27,6 +27,7 @@ from mpc_gantry.machine.parameters import Machine
 from mpc_gantry.models.lti import MM_S, UM, beam_state, head_state
 from mpc_gantry.motion.reference import Trajectory
 from mpc_gantry.sets.compute import AxisSet, SetPair
+from mpc_gantry.sets.switching import handover_target
 
 __all__ = ["BoundedErrorMPC", "MPCWeights"]
 
@@ -122,8 +123,13 @@ class BoundedErrorMPC:
             _mpc_models(h, hx), (h.A, h.b), (h.problem.C_A, h.problem.C_b), U_x, set_x,
             Y=_mixed(h),
         )
+        # per-segment beam sets: in segment s the step-1 successor must lie in every set it may
+        # hand over into (its own and its neighbours', docs/theory.md §7.2), so the exact step-1
+        # check holds whichever segment the head is in at the next step
+        P_y: Any = (b.A, b.b) if b.segments is None else handover_target(
+            b.segments, b.successors, b.problem.C_A, b.problem.C_b)
         self.mpc_y = AxisMPC(
-            _mpc_models(b, hy), (b.A, b.b), (b.problem.C_A, b.problem.C_b), U_y, set_y,
+            _mpc_models(b, hy), P_y, (b.problem.C_A, b.problem.C_b), U_y, set_y,
             Y=_mixed(b),
         )
         self.N = N
@@ -240,7 +246,8 @@ class BoundedErrorMPC:
             if r.fallback:
                 events.append(f"step {k}: {ax}-axis solver failed ({r.status}); fallback input")
         in_x = self.pair.head.contains(zx)
-        in_y = self.pair.beam.contains(zy)
+        # the set of the segment the head is in now (the one handed over into at a crossing)
+        in_y = self.pair.beam.contains(zy, segment=seg)
         if not in_x:
             events.append(f"step {k}: head state outside its set")
         if not in_y:

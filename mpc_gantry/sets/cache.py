@@ -18,7 +18,14 @@ from typing import Any
 
 import numpy as np
 
-from invariant_sets import Certificate, CertificateError, Polytope, read_bank, write_bank
+from invariant_sets import (
+    Certificate,
+    CertificateError,
+    Polytope,
+    chain_successors,
+    read_bank,
+    write_bank,
+)
 from mpc_gantry import __version__
 from mpc_gantry.errors import CacheError
 from mpc_gantry.machine.parameters import Machine
@@ -46,6 +53,7 @@ from .problems import (
     head_problem_for,
     scenario_models,
 )
+from .switching import verify_segments
 
 __all__ = [
     "PRODUCER",
@@ -76,12 +84,35 @@ def _axis_meta(ax: AxisSet) -> dict[str, Any]:
         "extents": ax.extents,
         "verification": ax.verification,
         "info": ax.problem.info,
+        "segmented": ax.segments is not None,
+        "successors": [list(t) for t in ax.successors],
+    }
+
+
+def _switching_record(pair: SetPair) -> dict[str, Any]:
+    """How every adjacent segment pair is switching-safe, with each pair's check."""
+    b = pair.beam
+    if b.segments is None:
+        # One beam set shared by every segment model: the set each segment hands over to is the
+        # same set, verified for each model, so every adjacent pair is switching-safe
+        # (docs/theory.md §7.1).
+        return {
+            "method": "one beam set verified for every segment model",
+            "adjacency_pairs_checked": [[s, s + 1] for s in range(pair.grid.count - 1)],
+            "verified": bool(b.verification["passed"]),
+        }
+    # per-segment sets: each ordered adjacent pair has its own hand-over check (§7.2)
+    return {
+        "method": "per-segment sets, the witness's successor verified into each neighbour's set",
+        "adjacency_pairs_checked": [r["pair"] for r in b.verification.get("pairs", [])],
+        "pair_checks": b.verification.get("pairs", []),
+        "segment_checks": b.verification.get("segments", []),
+        "verified": bool(b.verification["passed"]),
     }
 
 
 def _pair_metadata(pair: SetPair, scenario: SetScenario, machine: Machine) -> dict[str, Any]:
     g = pair.grid
-    adjacency = [[s, s + 1] for s in range(g.count - 1)]
     return {
         "design_key": pair.key,
         "design_inputs": design_inputs(scenario, machine),
@@ -93,14 +124,7 @@ def _pair_metadata(pair: SetPair, scenario: SetScenario, machine: Machine) -> di
         "consistency": pair.consistency.checks,
         "head": _axis_meta(pair.head),
         "beam": _axis_meta(pair.beam),
-        # One beam set shared by every segment model: the set each segment hands over to is the
-        # same set, verified for each model, so every adjacent pair is switching-safe
-        # (docs/theory.md §7).
-        "switching": {
-            "method": "one beam set verified for every segment model",
-            "adjacency_pairs_checked": adjacency,
-            "verified": bool(pair.beam.verification["passed"]),
-        },
+        "switching": _switching_record(pair),
     }
 
 
@@ -109,11 +133,12 @@ def _axis_entries(
 ) -> list[dict[str, Any]]:
     """One bank entry (arguments of :func:`invariant_sets.save_certificate`) per model."""
     pb = ax.problem
-    P = Polytope(ax.A, ax.b)
-    S = Polytope(pb.S_A, pb.S_b)
     C = Polytope(pb.C_A, pb.C_b)
     entries = []
     for i, (mdl, sys_i) in enumerate(zip(pb.models, pb.systems, strict=True)):
+        P = Polytope(*ax.set_of(i))
+        # a per-segment set certifies the state constraints of its own interval
+        S = Polytope(*(pb.segment_S[i] if ax.segments is not None else (pb.S_A, pb.S_b)))
         name = "head" if pb.axis == "x" else f"beam_seg{i:02d}"
         seg = None
         if pb.axis == "y":
@@ -190,6 +215,8 @@ def _stored_axis(
     idx: list[int | None] = [None] if pb.axis == "x" else list(range(len(pb.systems)))
     first: Certificate | None = None
     gains: list[tuple[np.ndarray, np.ndarray]] = []
+    segmented = bool(meta.get("segmented"))
+    sets: list[tuple[np.ndarray, np.ndarray]] = []
     for i, sys_i in zip(idx, pb.systems, strict=True):
         c = certs.get(pb.axis + str(i))
         if c is None:
@@ -200,12 +227,15 @@ def _stored_axis(
                                      "(stale or edited bank)")
         if c.witness is not None:
             gains.append(c.witness)
+        sets.append((c.arrays["A"], c.arrays["b"]))
         if first is None:
             first = c
-        elif not (np.array_equal(c.arrays["A"], first.arrays["A"])
+        elif not segmented and not (np.array_equal(c.arrays["A"], first.arrays["A"])
                   and np.array_equal(c.arrays["b"], first.arrays["b"])):
             raise CacheError(f"{c.path}: the shared beam set differs between segments")
     assert first is not None  # every axis has at least one model
+    if segmented:
+        return _stored_segments(directory, pb, meta, sets, gains)
     A, b = first.arrays["A"], first.arrays["b"]
     # The evidence is recomputed from the arrays, never read from the stored metadata: a hash
     # catches accidents, not a bank whose facets were edited and re-hashed.
@@ -228,6 +258,35 @@ def _stored_axis(
         verification=ver,
         extents=axis_extents(pb, A, b),
         witness=witness,
+    )
+
+
+def _stored_segments(
+    directory: str | Path, pb: AxisProblem, meta: dict[str, Any],
+    sets: list[tuple[np.ndarray, np.ndarray]], gains: list[tuple[np.ndarray, np.ndarray]],
+) -> AxisSet:
+    """Per-segment sets read from the bank, with every segment and every adjacent pair's
+    hand-over re-verified from the arrays (a failing pair refuses the bank)."""
+    successors = chain_successors(len(pb.systems))
+    if [list(t) for t in successors] != meta.get("successors"):
+        raise CacheError(f"{directory}: the stored hand-over graph differs from the adjacent "
+                         f"segments of this grid; rebuild it ({REBUILD_COMMAND})")
+    if len(gains) != len(pb.systems):
+        raise CacheError(f"{directory}: per-segment sets without a witness for every segment; "
+                         f"rebuild them ({REBUILD_COMMAND})")
+    ver = verify_segments(pb, tuple(sets), tuple(gains), successors)
+    if not ver["passed"]:
+        raise CacheError(f"{directory}: the stored per-segment {pb.axis}-axis sets fail the "
+                         f"independent check when re-checked from their arrays: {ver['message']};"
+                         f" rebuild them ({REBUILD_COMMAND})")
+    centre = len(sets) // 2
+    A, b = sets[centre]
+    return AxisSet(
+        problem=pb, A=A, b=b, algorithm=meta["algorithm"], status=meta["status"],
+        iterations=meta["iterations"], facets=tuple(meta["facets_per_iteration"]),
+        wall_time_s=meta["wall_time_s"], verification=ver | {"recomputed_on_load": True},
+        extents=axis_extents(pb, A, b, sets), witness=tuple(gains), segments=tuple(sets),
+        successors=successors,
     )
 
 

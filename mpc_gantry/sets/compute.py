@@ -48,6 +48,7 @@ from .problems import (
     scenario_models,
     tracking_gain,
 )
+from .switching import check_crossing, segmented_sets
 
 __all__ = [
     "AxisSet",
@@ -59,6 +60,7 @@ __all__ = [
     "set_envelope",
     "compute_axis",
     "compute_pair",
+    "compute_segmented_axis",
     "set_extent",
     "verify_axis",
 ]
@@ -101,6 +103,12 @@ class AxisSet:
         The linear feedback that holds the set, one pair per model (scaled units): an inner set
         comes with it, and the verifier checks it facet by facet (docs/theory.md §6.7). ``None``
         for grown or maximal sets (no linear witness: the vertex check decides).
+    segments : tuple of (A, b), or None
+        Per-segment sets (docs/theory.md §7.2), one per model; ``None`` for one set shared by
+        every model. With them, ``A, b`` are the centre segment's set (for plots and counts
+        only): whatever depends on the segment uses :meth:`set_of`.
+    successors : tuple of tuple of int
+        With ``segments``: the segments each one hands over into (itself first).
     """
 
     problem: AxisProblem
@@ -114,20 +122,37 @@ class AxisSet:
     verification: dict[str, Any]
     extents: dict[str, float]
     witness: tuple[tuple[np.ndarray, np.ndarray], ...] | None = None
+    segments: tuple[tuple[np.ndarray, np.ndarray], ...] | None = None
+    successors: tuple[tuple[int, ...], ...] = ()
 
     @property
     def n_facets(self) -> int:
-        """Facets of ``P``."""
+        """Facets of ``P`` (with per-segment sets: the most of any segment)."""
+        if self.segments is not None:
+            return max(int(b.size) for _, b in self.segments)
         return int(self.b.size)
 
-    def contains(self, z: np.ndarray, tol: float = 1e-9) -> bool:
+    def set_of(self, segment: int) -> tuple[np.ndarray, np.ndarray]:
+        """Facets ``(A, b)`` of the set that holds while model ``segment`` is active.
+
+        Parameters
+        ----------
+        segment : int
+            Model (head-position segment) index.
+        """
+        return self.segments[segment] if self.segments is not None else (self.A, self.b)
+
+    def contains(self, z: np.ndarray, tol: float = 1e-9, segment: int | None = None) -> bool:
         """Whether a reduced state lies in ``C ∩ P`` (scaled units).
 
         ``tol`` is relative to ``max(1, |b_i|)`` row by row (unlike the absolute tolerance of
         :meth:`invariant_sets.Polytope.contains`): the online checks compare logged states.
+        ``segment`` selects the segment's set (required with per-segment sets).
         """
         z = np.asarray(z, float)
-        A, b = self.A, self.b
+        if self.segments is not None and segment is None:
+            raise ValueError("segment: got None; allowed: a segment index (per-segment sets)")
+        A, b = self.set_of(0 if segment is None else segment)
         ok = np.all(A @ z <= b + tol * np.maximum(1.0, np.abs(b)))
         pc = self.problem
         return bool(ok and np.all(pc.C_A @ z <= pc.C_b + tol * np.maximum(1.0, np.abs(pc.C_b))))
@@ -369,6 +394,37 @@ def compute_axis(
     )
 
 
+def compute_segmented_axis(problem: AxisProblem, verify_set: bool = True,
+                           common_failure: str = "") -> AxisSet:
+    """Per-segment sets with verified hand-overs (docs/theory.md §7.2), as an :class:`AxisSet`.
+
+    Parameters
+    ----------
+    problem : AxisProblem
+        The beam problem (one model and one ``segment_S`` per segment).
+    verify_set : bool
+        Run the verifier (False only for the existence trials of the tolerance search).
+    common_failure : str
+        Why the common set was not used (kept in the verification record).
+
+    Raises
+    ------
+    NotCertifiableError
+        When no verified per-segment sets result.
+    """
+    seg = segmented_sets(problem, verify_set)
+    centre = len(seg.sets) // 2
+    A, b = seg.sets[centre]
+    ver = seg.verification | {"common_set": common_failure or "not tried"}
+    return AxisSet(
+        problem=problem, A=A, b=b, algorithm="rpi_switched", status="converged",
+        iterations=int(seg.info["rounds"]), facets=tuple(seg.info["facets"]),
+        wall_time_s=float(seg.info["wall_time_s"]), verification=ver,
+        extents=axis_extents(problem, A, b, seg.sets), witness=seg.witness,
+        segments=seg.sets, successors=seg.successors,
+    )
+
+
 # ---- the pair ------------------------------------------------------------------------------
 
 
@@ -470,8 +526,15 @@ def compute_pair(
                         st.algorithm, st.grow_iterations, verify_sets)
     f_bar = head_force_bound(cp, head.extents["x_dot_m"] * MM_S)
     say(f"beam-axes set ({grid.count} segment models)")
-    beam = compute_axis(beam_problem_for(scenario, sm, alloc, f_bar, budget, e_meas, delay),
-                        st.algorithm, st.grow_iterations, verify_sets)
+    bp = beam_problem_for(scenario, sm, alloc, f_bar, budget, e_meas, delay)
+    try:
+        beam = compute_axis(bp, st.algorithm, st.grow_iterations, verify_sets)
+    except NotCertifiableError as exc:
+        # one set for every segment model is empty over this head range: per-segment sets whose
+        # hand-over between neighbours is verified (docs/theory.md §7.2)
+        check_crossing(grid, head.extents["x_dot_m"] * MM_S, scenario.Ts, e_meas)
+        say(f"no common beam set ({exc}); per-segment sets with verified hand-overs")
+        beam = compute_segmented_axis(bp, verify_sets, common_failure=str(exc))
     consistency, bounds = pair_evidence(machine, sm, budget, head, beam)
     if not consistency.ok:
         bad = [k for k, c in consistency.checks.items() if not c["ok"]]
@@ -523,7 +586,9 @@ def pair_evidence(machine: Machine, sm: ScenarioModels, budget: ForceBudget, hea
     return consistency, bounds
 
 
-def axis_extents(problem: AxisProblem, A: np.ndarray, b: np.ndarray) -> dict[str, float]:
+def axis_extents(problem: AxisProblem, A: np.ndarray, b: np.ndarray,
+                 segments: Sequence[tuple[np.ndarray, np.ndarray]] | None = None
+                 ) -> dict[str, float]:
     """``max |z_i|`` over ``C ∩ P`` for every reduced coordinate (scaled units).
 
     Parameters
@@ -532,19 +597,29 @@ def axis_extents(problem: AxisProblem, A: np.ndarray, b: np.ndarray) -> dict[str
         The axis problem (its reference domain and state names).
     A, b : ndarray
         The facets of ``P``.
+    segments : sequence of (A, b), optional
+        Per-segment sets: the extent is the largest over them (``A, b`` are then unused).
     """
     names = problem.state_names
-    return {nm: set_extent(A, b, problem.C_A, problem.C_b, np.eye(len(names))[i])
+    sets = list(segments) if segments is not None else [(A, b)]
+    return {nm: max(set_extent(Ai, bi, problem.C_A, problem.C_b, np.eye(len(names))[i])
+                    for Ai, bi in sets)
             for i, nm in enumerate(names)}
 
 
 def _ey_extent(beam: AxisSet, grid: SegmentGrid) -> float:
-    """``max |z0 - x theta|`` over the beam set at both ends of the head range (scaled)."""
+    """``max |z0 - x theta|`` over the beam set at both ends of the head range (scaled); with
+    per-segment sets, each set at the ends of its own segment (the head is in it while it is
+    active, and the expression is linear in ``x``)."""
     ey_max = 0.0
-    for x in (grid.lo, grid.hi):
-        c = np.zeros(beam.problem.n)
-        c[0], c[1] = 1.0, -x
-        ey_max = max(ey_max, set_extent(beam.A, beam.b, beam.problem.C_A, beam.problem.C_b, c))
+    for s in range(grid.count if beam.segments is not None else 1):
+        A, b = beam.set_of(s)
+        ends = ((grid.edges[s], grid.edges[s + 1]) if beam.segments is not None
+                else (grid.lo, grid.hi))
+        for x in ends:
+            c = np.zeros(beam.problem.n)
+            c[0], c[1] = 1.0, -float(x)
+            ey_max = max(ey_max, set_extent(A, b, beam.problem.C_A, beam.problem.C_b, c))
     return ey_max
 
 

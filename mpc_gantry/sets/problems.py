@@ -253,6 +253,9 @@ class AxisProblem:
         empty when ``delay`` is 0 (then they are ``systems``).
     extra_names, extra_units : tuple of str
         Names and units of the delay states.
+    segment_S : tuple of (S_A, S_b)
+        The beam's state constraints with the tolerance rows of each segment's own interval (the
+        per-segment sets of docs/theory.md §7.2); empty for the head.
     """
 
     axis: str
@@ -272,6 +275,7 @@ class AxisProblem:
     base_systems: tuple[LinearSystem, ...] = ()
     extra_names: tuple[str, ...] = ()
     extra_units: tuple[str, ...] = ()
+    segment_S: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -328,6 +332,8 @@ def delayed_problem(problem: AxisProblem, delayed_known: tuple[int, ...] = ()) -
         problem, systems=systems,
         S_A=np.vstack([padded(problem.S_A), P_A]), S_b=np.concatenate([problem.S_b, P_b]),
         C_A=padded(problem.C_A), C_b=problem.C_b, K=K, K_a=K_a,
+        segment_S=tuple((np.vstack([padded(A), P_A]), np.concatenate([b, P_b]))
+                        for A, b in problem.segment_S),
         delay=1, delayed_known=tuple(delayed_known), base_systems=base,
         extra_names=names, extra_units=units,
         info=problem.info | {"delay_samples": 1},
@@ -546,13 +552,14 @@ def _beam_systems(
 
 
 def _beam_state_constraints(
-    grid: SegmentGrid, alloc: Allocation, v_max: float
+    lo: float, hi: float, alloc: Allocation, v_max: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``|z0 - x theta| <= ey`` at both ends of the head range, and the theta, speed and
-    angular-rate boxes (scaled units; x [m] * theta [urad] = um)."""
+    """``|z0 - x theta| <= ey`` at both ends of the head interval ``[lo, hi]`` [m] (linear in
+    ``x``, so the ends bound the whole interval), and the theta, speed and angular-rate boxes
+    (scaled units; x [m] * theta [urad] = um)."""
     ey = alloc.eps_y_set / UM
     rows, rhs = [], []
-    for x in (grid.lo, grid.hi):
+    for x in (lo, hi):
         r = np.zeros(5)
         r[0] = 1.0
         r[1] = -x
@@ -619,7 +626,11 @@ def beam_problem(
             f"the contract w_contract = {w_contract:.3g} m/s^2"
         )
     systems = _beam_systems(cp, bank, a_max, f_bar, residuals, lim)
-    S_A, S_b = _beam_state_constraints(bank.grid, alloc, v_max)
+    g = bank.grid
+    S_A, S_b = _beam_state_constraints(g.lo, g.hi, alloc, v_max)
+    # each segment's own interval, for per-segment sets (docs/theory.md §7.2)
+    seg_S = tuple(_beam_state_constraints(float(g.edges[i]), float(g.edges[i + 1]), alloc, v_max)
+                  for i in range(g.count))
     C_A, C_b = _box_rows([4], [v_max / MM_S], 5)
     centre = len(bank.beams) // 2
     r = (10.0 / cp.iy_max) ** 2
@@ -637,6 +648,7 @@ def beam_problem(
         K=K,
         K_a=K_a,
         gain_design=GainDesign(centre, 2, 4, Q, R),
+        segment_S=seg_S,
         info={
             "w_box_N_Nm": w.tolist(),
             "f_bar_N": f_bar,

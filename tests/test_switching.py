@@ -1,0 +1,99 @@
+"""Per-segment beam sets with verified hand-overs on the whole diagonal (issue 12, theory §7.2).
+
+The shipped diagonal move of García-Herreros (head over ±0.21 m, 21 segments, 0.1 mm) is computed
+once per module; its one common beam set is empty, so the pair is per-segment.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from mpc_gantry.errors import CacheError
+from mpc_gantry.motion.paths import Line, ToolPath
+from mpc_gantry.sets import compute_pair, load_pair, save_pair
+from mpc_gantry.sets.switching import verify_segments
+from mpc_gantry.workflows.runs import (
+    build_limits,
+    build_plant,
+    build_trajectory,
+    load_scenario_machine,
+    make_controller,
+)
+from mpc_gantry.workflows.scenario import load_scenario
+from mpc_gantry.workflows.simulation import simulate
+
+
+@pytest.fixture(scope="module")
+def diagonal():
+    sc = load_scenario("garcia_diagonal")
+    m = load_scenario_machine(sc)
+    return sc, m, compute_pair(sc, m)
+
+
+def test_the_diagonal_has_no_common_beam_set_but_per_segment_sets_certify_its_tolerance(diagonal):
+    sc, _, pair = diagonal
+    beam = pair.beam
+    assert beam.segments is not None and len(beam.segments) == 21
+    ver = beam.verification
+    assert "empty" in ver["common_set"]
+    assert ver["passed"] and ver["method"] == "segments+handover"
+    # every ordered adjacent pair has its own passing hand-over check
+    assert sorted(tuple(r["pair"]) for r in ver["pairs"]) == sorted(
+        [(s, s + 1) for s in range(20)] + [(s + 1, s) for s in range(20)])
+    assert all(r["passed"] and r["worst_margin"] >= 0.0 for r in ver["pairs"])
+    assert all(r["passed"] for r in ver["segments"])
+    assert pair.consistency.ok
+    assert pair.bounds.lemma1 <= sc.tolerance.eps_c
+
+
+def test_a_bank_of_per_segment_sets_is_re_verified_and_a_broken_hand_over_is_refused(
+        diagonal, tmp_path):
+    from test_declared_uncertainty import _rehash
+
+    sc, m, pair = diagonal
+    bank = tmp_path / "bank"
+    save_pair(pair, bank, sc, m)
+    sw = json.loads((bank / "manifest.json").read_text())["bank_metadata"]["switching"]
+    assert len(sw["adjacency_pairs_checked"]) == 40 and sw["verified"] is True
+    loaded = load_pair(bank, sc, m)
+    assert loaded.beam.verification["recomputed_on_load"] is True
+    assert loaded.beam.segments is not None
+    assert np.isclose(loaded.bounds.lemma1, pair.bounds.lemma1, rtol=1e-9)
+
+    # segment 10's set moved by 1 um along e_y: still invariant on its own, but its neighbours'
+    # successors no longer land in it
+    def shift(arrays):
+        arrays["b"] = arrays["b"] + arrays["A"] @ np.array([1.0, 0, 0, 0, 0])
+
+    sets = list(pair.beam.segments)
+    A10, b10 = sets[10]
+    sets[10] = (A10, b10 + A10 @ np.array([1.0, 0, 0, 0, 0]))
+    ver = verify_segments(pair.beam.problem, tuple(sets), pair.beam.witness, pair.beam.successors)
+    bad = {tuple(r["pair"]) for r in ver["pairs"] if not r["passed"]}
+    assert not ver["passed"] and bad & {(9, 10), (11, 10)}
+    _rehash(bank, "beam_seg10.npz", shift)
+    with pytest.raises(CacheError, match="per-segment"):
+        load_pair(bank, sc, m)
+
+
+def test_a_full_speed_path_across_every_segment_both_ways_stays_in_the_sets_it_hands_over_to(
+        diagonal):
+    sc, m, pair = diagonal
+    path = ToolPath([Line((-0.2, -0.2), (0.2, 0.2)), Line((0.2, 0.2), (-0.2, -0.2))])
+    traj = build_trajectory(sc, path, build_limits(sc))
+    assert np.max(np.abs(traj.v[:, 0])) >= 0.99 * sc.feed.v_max[0]  # full speed on both legs
+    res = simulate(build_plant(sc, m), make_controller("mpc", sc, m, pair), traj, m)
+    log = res.log
+    seg = np.asarray(log["segment"])
+    crossings = np.diff(seg)
+    assert set(seg) == set(range(21))
+    assert np.sum(crossings > 0) >= 20 and np.sum(crossings < 0) >= 20
+    # every beam state in the set of the segment the head is in (the one it was handed into)
+    assert np.all(log["in_set_y"]) and np.all(log["in_set_x"])
+    assert not np.any(log["recovery_y"])
+    assert np.max(log["util_y"]) <= 1.0 and np.max(log["util_x"]) <= 1.0
+    assert np.all(np.abs(res.e_y) <= pair.bounds.ey)
+    assert np.all(res.contour <= pair.bounds.euclidean)
