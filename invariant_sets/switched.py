@@ -22,7 +22,7 @@ The result is checked independently by
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -143,6 +143,22 @@ def _add_rows(P: Polytope, C: Polytope, cand: Polytope, it: int
     return fA, fb, P, False
 
 
+RoundTask = tuple[LinearSystem, np.ndarray, np.ndarray, list[tuple[np.ndarray, np.ndarray]],
+                  Polytope, Polytope, float, int]
+#: ``map_fn(function, tasks)`` -> the results in task order (e.g. a process pool's ``map``).
+MapFn = Callable[[Callable[[RoundTask], Any], list[RoundTask]], Iterable[Any]]
+
+
+def _serial_map(fn: Callable[[RoundTask], Any], tasks: list[RoundTask]) -> list[Any]:
+    return [fn(t) for t in tasks]
+
+
+def _mode_round(task: RoundTask) -> tuple[np.ndarray, np.ndarray, Polytope, bool]:
+    """One mode's part of a round: pull back its successors' new rows, keep the irredundant."""
+    m, A_cl, D_a, fronts, P, C, margin, it = task
+    return _add_rows(P, C, _pulled_back(m, A_cl, D_a, fronts, margin, P.n), it)
+
+
 def rpi_switched(
     systems: Sequence[LinearSystem],
     S: Sequence[Polytope],
@@ -153,6 +169,7 @@ def rpi_switched(
     max_iter: int = 5000,
     margin: float = CERT_MARGIN,
     time_budget_s: float | None = None,
+    map_fn: MapFn | None = None,
 ) -> SwitchedResult:
     """Per-mode closed-loop invariant sets whose successors land in every successor mode's set.
 
@@ -175,6 +192,10 @@ def rpi_switched(
         Built-in certification margin on every propagated row (distance on unit rows).
     time_budget_s : float, optional
         Wall-time cap [s] (status ``"cap_reached"``).
+    map_fn : callable, optional
+        ``map_fn(function, tasks)`` returning the results in task order: runs the modes of a
+        round (a caller's process pool); default in this process. The result does not depend
+        on it.
 
     Returns
     -------
@@ -208,12 +229,16 @@ def rpi_switched(
         if P[s].intersect(C).is_empty(tol=EMPTY_TOL):
             return done("empty", f"mode {s}: S ∩ U_K ∩ Y_K is empty on C", 0, failed_mode=s)
     frontier = [(p.A, p.b) for p in P]
+    run = map_fn if map_fn is not None else _serial_map
     for it in range(1, max_iter + 1):
+        # the modes of one round are independent given the last round's rows: any executor gives
+        # the same result, in mode order
+        tasks = [(models[s], A_cl[s], D_a[s], [frontier[t] for t in graph[s]], P[s], C, margin,
+                  it) for s in range(M)]
+        out = list(run(_mode_round, tasks))
         new_frontier: list[tuple[np.ndarray, np.ndarray]] = []
-        for s in range(M):
-            rows = _pulled_back(models[s], A_cl[s], D_a[s], [frontier[t] for t in graph[s]],
-                                margin, n)
-            fA, fb, P[s], emptied = _add_rows(P[s], C, rows, it)
+        for s, (fA, fb, P_s, emptied) in enumerate(out):
+            P[s] = P_s
             new_frontier.append((fA, fb))
             if emptied:
                 facets[s].append(P[s].n_facets)

@@ -14,7 +14,6 @@ import pytest
 from mpc_gantry.errors import CacheError
 from mpc_gantry.motion.paths import Line, ToolPath
 from mpc_gantry.sets import compute_pair, load_pair, save_pair
-from mpc_gantry.sets.switching import verify_segments
 from mpc_gantry.workflows.runs import (
     build_limits,
     build_plant,
@@ -68,15 +67,11 @@ def test_a_bank_of_per_segment_sets_is_re_verified_and_a_broken_hand_over_is_ref
     def shift(arrays):
         arrays["b"] = arrays["b"] + arrays["A"] @ np.array([1.0, 0, 0, 0, 0])
 
-    sets = list(pair.beam.segments)
-    A10, b10 = sets[10]
-    sets[10] = (A10, b10 + A10 @ np.array([1.0, 0, 0, 0, 0]))
-    ver = verify_segments(pair.beam.problem, tuple(sets), pair.beam.witness, pair.beam.successors)
-    bad = {tuple(r["pair"]) for r in ver["pairs"] if not r["passed"]}
-    assert not ver["passed"] and bad & {(9, 10), (11, 10)}
     _rehash(bank, "beam_seg10.npz", shift)
-    with pytest.raises(CacheError, match="per-segment"):
+    with pytest.raises(CacheError, match="per-segment") as info:
         load_pair(bank, sc, m)
+    # refused for a hand-over into the moved set (the pair checks are listed first)
+    assert "FAIL (hand-over)" in str(info.value)
 
 
 def test_a_full_speed_path_across_every_segment_both_ways_stays_in_the_sets_it_hands_over_to(
@@ -97,3 +92,14 @@ def test_a_full_speed_path_across_every_segment_both_ways_stays_in_the_sets_it_h
     assert np.max(log["util_y"]) <= 1.0 and np.max(log["util_x"]) <= 1.0
     assert np.all(np.abs(res.e_y) <= pair.bounds.ey)
     assert np.all(res.contour <= pair.bounds.euclidean)
+
+
+def test_two_workers_build_the_same_per_segment_sets_bit_for_bit(diagonal):
+    from mpc_gantry.sets.switching import segmented_sets
+
+    _, _, pair = diagonal
+    # the sequential sets were verified in the fixture; equal arrays are the same proof
+    par = segmented_sets(pair.beam.problem, verify_set=False, n_jobs=2)
+    for (A1, b1), (A2, b2) in zip(pair.beam.segments, par.sets, strict=True):
+        assert np.array_equal(A1, A2) and np.array_equal(b1, b2)
+    assert par.witness[3][0].tobytes() == pair.beam.witness[3][0].tobytes()

@@ -21,7 +21,7 @@ def _cmd_sets_build(args: argparse.Namespace) -> int:
     sc = load_scenario(args.scenario)
     machine = load_scenario_machine(sc)
     prog = Progress(args.quiet)
-    pair = compute_pair(sc, machine, progress=prog)
+    pair = compute_pair(sc, machine, progress=prog, n_jobs=args.jobs)
     prog.done()
     save_pair(pair, args.out, sc, machine)
     b = pair.bounds
@@ -69,6 +69,8 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     b = ss.add_parser("build", help="compute, verify and store the set bank of a scenario")
     b.add_argument("scenario", help="scenario name (scenarios/NAME.toml) or path to a .toml")
     b.add_argument("--out", required=True, help="bank directory to write")
+    b.add_argument("--jobs", type=int, default=1,
+                   help="worker processes over the segments of per-segment sets (default 1)")
     b.set_defaults(func=_cmd_sets_build)
     v = ss.add_parser("verify", help="re-verify every certificate of a bank from the files alone")
     v.add_argument("dir", help="bank directory (with manifest.json)")

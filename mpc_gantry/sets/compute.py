@@ -29,7 +29,7 @@ from invariant_sets import (
     verify_rci,
     verify_rci_witness,
 )
-from mpc_gantry.errors import NotCertifiableError
+from mpc_gantry.errors import InputError, NotCertifiableError
 from mpc_gantry.machine.parameters import Machine
 from mpc_gantry.models.budget import Allocation, CertifiedBounds, allocate, certified_bounds
 from mpc_gantry.models.force_budget import CHANNELS, Envelope, ForceBudget, force_budget
@@ -395,7 +395,7 @@ def compute_axis(
 
 
 def compute_segmented_axis(problem: AxisProblem, verify_set: bool = True,
-                           common_failure: str = "") -> AxisSet:
+                           common_failure: str = "", n_jobs: int = 1) -> AxisSet:
     """Per-segment sets with verified hand-overs (docs/theory.md §7.2), as an :class:`AxisSet`.
 
     Parameters
@@ -406,13 +406,15 @@ def compute_segmented_axis(problem: AxisProblem, verify_set: bool = True,
         Run the verifier (False only for the existence trials of the tolerance search).
     common_failure : str
         Why the common set was not used (kept in the verification record).
+    n_jobs : int
+        Worker processes over the segments (the sets do not depend on it).
 
     Raises
     ------
     NotCertifiableError
         When no verified per-segment sets result.
     """
-    seg = segmented_sets(problem, verify_set)
+    seg = segmented_sets(problem, verify_set, n_jobs)
     centre = len(seg.sets) // 2
     A, b = seg.sets[centre]
     ver = seg.verification | {"common_set": common_failure or "not tried"}
@@ -485,6 +487,7 @@ def compute_pair(
     eps_y: float | None = None,
     progress: Callable[[str], object] | None = None,
     verify_sets: bool = True,
+    n_jobs: int = 1,
 ) -> SetPair:
     """Compute, verify and cross-check the head and beam sets of a scenario.
 
@@ -501,13 +504,20 @@ def compute_pair(
     verify_sets : bool
         Run the verifier (False only for the existence trials of the tolerance search; such a
         pair must not be stored).
+    n_jobs : int
+        Worker processes over the segments of per-segment beam sets (joblib); the pair does not
+        depend on it.
 
     Raises
     ------
+    InputError
+        For ``n_jobs`` below 1.
     NotCertifiableError
         When a set does not exist for the tolerances, fails verification, or the axes'
         assumptions about each other do not hold.
     """
+    if not isinstance(n_jobs, int) or n_jobs < 1:
+        raise InputError("n_jobs", n_jobs, "an integer >= 1")
     say = progress or (lambda msg: None)
     st = scenario.sets
     tol = scenario.tolerance
@@ -534,7 +544,7 @@ def compute_pair(
         # hand-over between neighbours is verified (docs/theory.md §7.2)
         check_crossing(grid, head.extents["x_dot_m"] * MM_S, scenario.Ts, e_meas)
         say(f"no common beam set ({exc}); per-segment sets with verified hand-overs")
-        beam = compute_segmented_axis(bp, verify_sets, common_failure=str(exc))
+        beam = compute_segmented_axis(bp, verify_sets, common_failure=str(exc), n_jobs=n_jobs)
     consistency, bounds = pair_evidence(machine, sm, budget, head, beam)
     if not consistency.ok:
         bad = [k for k, c in consistency.checks.items() if not c["ok"]]

@@ -17,6 +17,7 @@ no code with it (:func:`verify_segments`): per segment, invariance, admissible w
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -28,7 +29,7 @@ from invariant_sets import (
     verify_handover_witness,
     verify_rci_witness,
 )
-from mpc_gantry.errors import NotCertifiableError
+from mpc_gantry.errors import InputError, NotCertifiableError
 from mpc_gantry.models.lti import SegmentGrid
 
 from .problems import AxisProblem, tracking_gain
@@ -39,6 +40,7 @@ __all__ = [
     "check_crossing",
     "handover_target",
     "segment_gains",
+    "segment_map",
     "segmented_sets",
     "verify_segments",
 ]
@@ -125,9 +127,25 @@ def check_crossing(grid: SegmentGrid, v_head_max: float, Ts: float, e_meas: floa
             "per segment (fewer segments)")
 
 
+def _check_segment(task: tuple[Any, ...]) -> tuple[dict[str, Any], list[dict[str, Any]], int]:
+    """One segment's own check and the checks of its hand-overs into each successor."""
+    s, sys_s, A, b, K, SA, Sb, C_A, C_b, targets = task
+    v = verify_rci_witness(A, b, [sys_s], [K], C_A, C_b, SA, Sb)
+    n_lps = v.n_lps
+    own = {"segment": s, "passed": bool(v.passed), "worst_margin": float(v.worst_margin),
+           "message": v.message}
+    pairs = []
+    for t, (At, bt) in targets:
+        h = verify_handover_witness(A, b, At, bt, sys_s, K, C_A, C_b)
+        n_lps += h.n_lps
+        pairs.append({"pair": [s, t], "passed": bool(h.passed),
+                      "worst_margin": float(h.worst_margin), "message": h.message})
+    return own, pairs, n_lps
+
+
 def verify_segments(problem: AxisProblem, sets: tuple[tuple[np.ndarray, np.ndarray], ...],
-                    witness: tuple[Gain, ...], successors: tuple[tuple[int, ...], ...]
-                    ) -> dict[str, Any]:
+                    witness: tuple[Gain, ...], successors: tuple[tuple[int, ...], ...],
+                    n_jobs: int = 1) -> dict[str, Any]:
     """The independent check of per-segment sets: every segment and every ordered pair.
 
     Parameters
@@ -140,6 +158,8 @@ def verify_segments(problem: AxisProblem, sets: tuple[tuple[np.ndarray, np.ndarr
         Each segment's feedback.
     successors : tuple of tuple of int
         The segments each one hands over into.
+    n_jobs : int
+        Worker processes (joblib) over the segments; the result does not depend on it.
 
     Returns
     -------
@@ -148,23 +168,15 @@ def verify_segments(problem: AxisProblem, sets: tuple[tuple[np.ndarray, np.ndarr
         per ordered pair ``[s, s']``, with its margin), ``method`` = ``"segments+handover"``.
     """
     t0 = time.perf_counter()
-    seg_results: list[dict[str, Any]] = []
-    pair_results: list[dict[str, Any]] = []
-    n_lps = 0
-    for s, ((A, b), sys_s) in enumerate(zip(sets, problem.systems, strict=True)):
-        SA, Sb = problem.segment_S[s]
-        v = verify_rci_witness(A, b, [sys_s], [witness[s]], problem.C_A, problem.C_b, SA, Sb)
-        n_lps += v.n_lps
-        seg_results.append({"segment": s, "passed": bool(v.passed),
-                            "worst_margin": float(v.worst_margin), "message": v.message})
-        for t in successors[s][1:]:
-            At, bt = sets[t]
-            h = verify_handover_witness(A, b, At, bt, sys_s, witness[s], problem.C_A,
-                                        problem.C_b)
-            n_lps += h.n_lps
-            pair_results.append({"pair": [s, t], "passed": bool(h.passed),
-                                 "worst_margin": float(h.worst_margin), "message": h.message})
-    allr = seg_results + pair_results
+    tasks = [(s, problem.systems[s], A, b, witness[s], *problem.segment_S[s], problem.C_A,
+              problem.C_b, [(t, sets[t]) for t in successors[s][1:]])
+             for s, (A, b) in enumerate(sets)]
+    out = list(segment_map(n_jobs)(_check_segment, tasks))
+    seg_results = [o[0] for o in out]
+    pair_results = [p for o in out for p in o[1]]
+    n_lps = sum(o[2] for o in out)
+    # pairs first: a failing hand-over is what a refusal should name
+    allr = pair_results + seg_results
     passed = all(r["passed"] for r in allr)
     worst = min(r["worst_margin"] for r in allr)
     bad = [r for r in allr if not r["passed"]]
@@ -178,7 +190,36 @@ def verify_segments(problem: AxisProblem, sets: tuple[tuple[np.ndarray, np.ndarr
             "wall_time_s": time.perf_counter() - t0}
 
 
-def segmented_sets(problem: AxisProblem, verify_set: bool = True) -> SegmentSets:
+def segment_map(n_jobs: int) -> Callable[[Callable[[Any], Any], list[Any]], list[Any]]:
+    """``map(function, tasks)`` in task order: in this process for ``n_jobs`` 1, else over
+    joblib's worker processes (the current backend; loky by default).
+
+    Parameters
+    ----------
+    n_jobs : int
+        Worker processes (at least 1).
+
+    Raises
+    ------
+    InputError
+        For ``n_jobs`` below 1.
+    """
+    if not isinstance(n_jobs, int) or n_jobs < 1:
+        raise InputError("n_jobs", n_jobs, "an integer >= 1")
+    if n_jobs == 1:
+        return lambda fn, tasks: [fn(t) for t in tasks]
+
+    def par(fn: Callable[[Any], Any], tasks: list[Any]) -> list[Any]:
+        import joblib  # only when asked for: importing the set layer stays cheap
+
+        # ordered results: the same bank whatever the number of workers
+        return list(joblib.Parallel(n_jobs=n_jobs)(joblib.delayed(fn)(t) for t in tasks))
+
+    return par
+
+
+def segmented_sets(problem: AxisProblem, verify_set: bool = True, n_jobs: int = 1
+                   ) -> SegmentSets:
     """Build and (unless ``verify_set`` is False) independently verify per-segment sets.
 
     Tries the witnesses of :data:`R_SCALES` in turn; the first construction that converges is
@@ -190,6 +231,9 @@ def segmented_sets(problem: AxisProblem, verify_set: bool = True) -> SegmentSets
         The axis problem with one model and one ``segment_S`` per segment.
     verify_set : bool
         Run the verifier (False only for the existence trials of the tolerance search).
+    n_jobs : int
+        Worker processes over the segments (construction rounds and checks); the sets do not
+        depend on it.
 
     Raises
     ------
@@ -206,7 +250,7 @@ def segmented_sets(problem: AxisProblem, verify_set: bool = True) -> SegmentSets
     for scale in R_SCALES:
         gains = segment_gains(problem, scale)
         res = rpi_switched(problem.systems, S, C, [g[0] for g in gains], [g[1] for g in gains],
-                           graph)
+                           graph, map_fn=None if n_jobs == 1 else segment_map(n_jobs))
         if not res.converged:
             why.append(f"R x {scale:g}: {res.message}")
             continue
@@ -217,7 +261,7 @@ def segmented_sets(problem: AxisProblem, verify_set: bool = True) -> SegmentSets
             ver: dict[str, Any] = {"passed": True, "worst_margin": float("nan"),
                                    "message": "not verified", "method": "segments+handover"}
         else:
-            ver = verify_segments(problem, sets, gains, graph)
+            ver = verify_segments(problem, sets, gains, graph, n_jobs)
             if not ver["passed"]:
                 raise NotCertifiableError(f"{problem.axis}-axis per-segment sets failed "
                                           f"independent verification: {ver['message']}")
