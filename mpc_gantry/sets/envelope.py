@@ -65,10 +65,16 @@ def apriori_envelope(
     v_x, v_y = scenario.feed.v_max
     g = sm.grid
     ex, ey, eth = speed_errors
+    x_dot = v_x + SPEED_CAP_MARGIN + ex
+    # Within a step the beam model of the segment the head was measured in acts while the head
+    # moves on by up to x_dot * Ts (past the segment's edge in a crossing step, past the range's
+    # end in the last one), and the measured position is off by up to e_meas: the mismatch
+    # terms are bounded over that distance, not over half a segment (docs/theory.md §7.2).
+    travel = x_dot * scenario.Ts + e_meas
     return Envelope(
-        x_abs=sm.x_abs,
-        half_segment=0.5 * (g.hi - g.lo) / g.count,
-        x_dot=v_x + SPEED_CAP_MARGIN + ex,
+        x_abs=sm.x_abs + travel,
+        half_segment=0.5 * (g.hi - g.lo) / g.count + travel,
+        x_dot=x_dot,
         y_dot=v_y + SPEED_CAP_MARGIN + ey,
         theta=st.theta_level + e_meas / sm.cp.L,
         theta_dot=THETA_DOT_CAP * MM_S + eth,

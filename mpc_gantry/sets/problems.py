@@ -77,7 +77,8 @@ __all__ = [
 #: Version of what goes into the design key (bump when the set problem changes meaning).
 #: 2: W from the force budget and the exact measurement-error propagation (no hand margins).
 #: 3: encoders only: W of the measured state with velocities rebuilt from the readings.
-SCHEMA_VERSION = 3
+#: 4: the segment mismatch bounded over the head's travel within the sample too (W changes).
+SCHEMA_VERSION = 4
 #: The sets bound each axis' speed by the reference limit plus this [m/s].
 SPEED_CAP_MARGIN = 0.5
 #: The beam set bounds the angular rate by this [mrad/s].
