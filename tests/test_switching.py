@@ -11,6 +11,7 @@ import json
 import numpy as np
 import pytest
 
+from mpc_gantry import cli
 from mpc_gantry.errors import CacheError
 from mpc_gantry.motion.paths import Line, ToolPath
 from mpc_gantry.sets import compute_pair, load_pair, save_pair
@@ -49,7 +50,7 @@ def test_the_diagonal_has_no_common_beam_set_but_per_segment_sets_certify_its_to
 
 
 def test_a_bank_of_per_segment_sets_is_re_verified_and_a_broken_hand_over_is_refused(
-        diagonal, tmp_path):
+        diagonal, tmp_path, capsys):
     from test_declared_uncertainty import _rehash
 
     sc, m, pair = diagonal
@@ -67,11 +68,18 @@ def test_a_bank_of_per_segment_sets_is_re_verified_and_a_broken_hand_over_is_ref
     def shift(arrays):
         arrays["b"] = arrays["b"] + arrays["A"] @ np.array([1.0, 0, 0, 0, 0])
 
+    assert cli.main(["--quiet", "sets", "verify", str(bank)]) == 0
+    out = capsys.readouterr().out
+    assert out.count("hand-over") == 40 and "FAIL" not in out
     _rehash(bank, "beam_seg10.npz", shift)
     with pytest.raises(CacheError, match="per-segment") as info:
         load_pair(bank, sc, m)
     # refused for a hand-over into the moved set (the pair checks are listed first)
     assert "FAIL (hand-over)" in str(info.value)
+    # and `sets verify` finds it from the files alone, whatever the manifest says
+    assert cli.main(["--quiet", "sets", "verify", str(bank)]) == 1
+    out = capsys.readouterr().out
+    assert "hand-over 9 -> 10: FAIL" in out or "hand-over 11 -> 10: FAIL" in out
 
 
 def test_a_full_speed_path_across_every_segment_both_ways_stays_in_the_sets_it_hands_over_to(

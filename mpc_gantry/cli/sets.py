@@ -4,6 +4,7 @@ scenario; ``sets verify`` re-verifies every certificate of a bank from the files
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 from mpc_gantry.cli.exit_codes import EXIT_FAIL, EXIT_OK
 from mpc_gantry.cli.progress import Progress
@@ -49,11 +50,43 @@ def _cmd_sets_verify(args: argparse.Namespace) -> int:
         print(f"{cert.path.name}: {'PASS' if res.passed else 'FAIL'} "
               f"(worst margin {res.worst_margin:.3g}, {res.n_vertices} vertices, {res.n_lps} LPs)")
     sw = bank.manifest.get("bank_metadata", {}).get("switching", {})
-    if sw:
+    if sw.get("pair_checks") is not None:
+        # per-segment sets: every listed hand-over is re-checked from the two files alone
+        ok &= _verify_handovers(bank, sw)
+    elif sw:
         print(f"switching: {sw.get('method')}: verified={sw.get('verified')}")
         ok &= bool(sw.get("verified"))
     print("all sets verified" if ok else "VERIFICATION FAILED")
     return EXIT_OK if ok else EXIT_FAIL
+
+
+def _verify_handovers(bank: Any, sw: dict[str, Any]) -> bool:
+    """Re-check every hand-over the manifest lists, from the two segments' files (theory §7.2);
+    a bank that lists no pair for some adjacent segments fails."""
+    from invariant_sets import verify_handover_witness
+
+    beam = {c.metadata["caller"]["segment"]: c for c in bank.certificates
+            if c.metadata["caller"]["axis"] == "y"}
+    pairs = [tuple(p) for p in sw.get("adjacency_pairs_checked", [])]
+    n = len(beam)
+    expected = {(s, s + 1) for s in range(n - 1)} | {(s + 1, s) for s in range(n - 1)}
+    ok = set(pairs) == expected
+    if not ok:
+        print(f"switching: the manifest lists {len(pairs)} hand-overs, not every ordered adjacent "
+              f"pair of the {n} segments")
+    for s, t in pairs:
+        src, dst = beam[s], beam[t]
+        if src.witness is None:
+            print(f"hand-over {s} -> {t}: FAIL (segment {s} stores no witness)")
+            ok = False
+            continue
+        a = src.arrays
+        r = verify_handover_witness(a["A"], a["b"], dst.arrays["A"], dst.arrays["b"], src.system,
+                                    src.witness, a["C_A"], a["C_b"])
+        ok &= bool(r.passed)
+        print(f"hand-over {s} -> {t}: {'PASS' if r.passed else 'FAIL'} "
+              f"(worst margin {r.worst_margin:.3g}, {r.n_lps} LPs)")
+    return ok
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
