@@ -365,11 +365,18 @@ def _section_sets(cert: Any, s: dict[str, Any]) -> str:
             ext_rows.append([name, escape(k), fmt_num(v), escape(units.get(k, ""))])
     g = pair.grid
     sw_ok = ok_cell(s["sets"]["switching_verified"])
-    sw = (f"One beam set shared by all {g.count} segment models over x_m ∈ "
-          f"[{fmt_num(g.lo, 1e3)}, {fmt_num(g.hi, 1e3)}] mm, verified for every model, so every "
-          "switch"
-          f" between adjacent segments ({g.count - 1} pairs) hands over into a set that is "
-          f"invariant for the next model: switching verified {sw_ok}.")
+    if pair.beam.segments is None:
+        sw = (f"One beam set shared by all {g.count} segment models over x_m ∈ "
+              f"[{fmt_num(g.lo, 1e3)}, {fmt_num(g.hi, 1e3)}] mm, verified for every model, so "
+              f"every switch between adjacent segments ({g.count - 1} pairs) hands over into a "
+              f"set that is invariant for the next model: switching verified {sw_ok}.")
+    else:
+        n_pairs = len(pair.beam.verification.get("pairs", []))
+        sw = (f"One beam set per segment ({g.count} over x_m ∈ [{fmt_num(g.lo, 1e3)}, "
+              f"{fmt_num(g.hi, 1e3)}] mm; no common set exists), each with the tolerance rows "
+              "of its own interval; from every state of a segment's set the successor lies in "
+              f"its neighbours' sets, checked for each of the {n_pairs} ordered adjacent pairs "
+              f"(theory §7.2): switching verified {sw_ok}.")
     crow = []
     for k, c in pair.consistency.checks.items():
         crow.append([escape(k), fmt_num(c["assumed"]), fmt_num(c["implied"]),

@@ -489,8 +489,10 @@ def _plot_set_beam(cert: Any) -> _Drawn:
     _set_figure(ax, proj, sl, zy @ M.T, "y^d + d - y_N [µm]", "theta [µrad]",
                 "slice at rest (y_dot_N = theta_dot = v^d = 0)")
     n_seg = len(cert.pair.beam.problem.models)
-    cap = (f"Beam-axes set C ∩ P ({cert.pair.beam.n_facets} facets in {n}-D, one set shared by "
-           f"all {n_seg} segment models) projected onto (y^d + d - y_N, theta) (shaded), its "
+    shared = (f"one set shared by all {n_seg} segment models" if cert.pair.beam.segments is None
+              else f"the centre segment's of {n_seg} per-segment sets")
+    cap = (f"Beam-axes set C ∩ P ({cert.pair.beam.b.size} facets in {n}-D, {shared}) "
+           "projected onto (y^d + d - y_N, theta) (shaded), its "
            "slice at rest (dashed), and the closed-loop states (red). The tool's e_y adds "
            "-x_m theta to the first coordinate.")
     return "Beam-axes invariant set", cap, fig
