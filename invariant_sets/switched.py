@@ -22,7 +22,7 @@ The result is checked independently by
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -170,6 +170,7 @@ def rpi_switched(
     margin: float = CERT_MARGIN,
     time_budget_s: float | None = None,
     map_fn: MapFn | None = None,
+    fixed: Mapping[int, Polytope] | None = None,
 ) -> SwitchedResult:
     """Per-mode closed-loop invariant sets whose successors land in every successor mode's set.
 
@@ -196,6 +197,10 @@ def rpi_switched(
         ``map_fn(function, tasks)`` returning the results in task order: runs the modes of a
         round (a caller's process pool); default in this process. The result does not depend
         on it.
+    fixed : mapping of int to Polytope, optional
+        Modes whose sets are given and kept as they are (a stored bank's segments): their rows
+        are pulled back into the other modes, they gain none. Whether the fixed modes' own
+        successors land in the new sets is not part of this construction: check it.
 
     Returns
     -------
@@ -214,8 +219,11 @@ def rpi_switched(
     preds = [[s for s in range(M) if t in graph[s]] for t in range(M)]
     A_cl = [m.F + m.G @ np.asarray(k, float) for m, k in zip(models, K, strict=True)]
     D_a = [m.E_a + m.G @ np.asarray(ka, float) for m, ka in zip(models, K_a, strict=True)]
-    P = [_closed_loop_constraints([m], Ss, [np.asarray(k, float)], [np.asarray(ka, float)])
-         .minimal(context=C) for m, Ss, k, ka in zip(models, S, K, K_a, strict=True)]
+    given = dict(fixed or {})
+    P = [given[i] if i in given else
+         _closed_loop_constraints([m], Ss, [np.asarray(k, float)], [np.asarray(ka, float)])
+         .minimal(context=C) for i, (m, Ss, k, ka) in enumerate(zip(models, S, K, K_a,
+                                                                   strict=True))]
     facets: list[list[int]] = [[p.n_facets] for p in P]
     info: dict[str, Any] = {"margin": margin}
 
@@ -226,18 +234,24 @@ def rpi_switched(
             successors=graph, info=info | extra)
 
     for s in range(M):
-        if P[s].intersect(C).is_empty(tol=EMPTY_TOL):
+        if s not in given and P[s].intersect(C).is_empty(tol=EMPTY_TOL):
             return done("empty", f"mode {s}: S ∩ U_K ∩ Y_K is empty on C", 0, failed_mode=s)
     frontier = [(p.A, p.b) for p in P]
     run = map_fn if map_fn is not None else _serial_map
     for it in range(1, max_iter + 1):
         # the modes of one round are independent given the last round's rows: any executor gives
         # the same result, in mode order
+        free = [s for s in range(M) if s not in given]
         tasks = [(models[s], A_cl[s], D_a[s], [frontier[t] for t in graph[s]], P[s], C, margin,
-                  it) for s in range(M)]
-        out = list(run(_mode_round, tasks))
+                  it) for s in free]
+        out = dict(zip(free, run(_mode_round, tasks), strict=True))
+        empty = (np.zeros((0, n)), np.zeros(0), None, False)
         new_frontier: list[tuple[np.ndarray, np.ndarray]] = []
-        for s, (fA, fb, P_s, emptied) in enumerate(out):
+        for s in range(M):
+            fA, fb, P_s, emptied = out.get(s, empty)
+            if P_s is None:  # a fixed mode keeps its set and gains no rows
+                new_frontier.append((fA, fb))
+                continue
             P[s] = P_s
             new_frontier.append((fA, fb))
             if emptied:
@@ -250,7 +264,7 @@ def rpi_switched(
         for s in range(M):
             facets[s].append(P[s].n_facets)
         if all(fb.size == 0 for _, fb in frontier):
-            P = [p.minimal(context=C) for p in P]
+            P = [p if i in given else p.minimal(context=C) for i, p in enumerate(P)]
             for s in range(M):
                 if not P[s].intersect(C).is_bounded():
                     return done("unbounded", f"mode {s}: C ∩ P is unbounded", it, failed_mode=s)

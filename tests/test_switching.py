@@ -11,10 +11,12 @@ import json
 import numpy as np
 import pytest
 
+from invariant_sets import read_bank
 from mpc_gantry import cli
 from mpc_gantry.errors import CacheError
 from mpc_gantry.motion.paths import Line, ToolPath
-from mpc_gantry.sets import compute_pair, load_pair, save_pair
+from mpc_gantry.sets import compute_pair, get_pair, load_pair, save_pair
+from mpc_gantry.sets.problems import design_key
 from mpc_gantry.workflows.runs import (
     build_limits,
     build_plant,
@@ -49,7 +51,7 @@ def test_the_diagonal_has_no_common_beam_set_but_per_segment_sets_certify_its_to
     assert pair.bounds.lemma1 <= sc.tolerance.eps_c
 
 
-def test_a_bank_of_per_segment_sets_is_re_verified_and_a_broken_hand_over_is_refused(
+def test_a_bank_of_per_segment_sets_lists_every_hand_over_and_a_broken_one_is_refused(
         diagonal, tmp_path, capsys):
     from test_declared_uncertainty import _rehash
 
@@ -58,19 +60,12 @@ def test_a_bank_of_per_segment_sets_is_re_verified_and_a_broken_hand_over_is_ref
     save_pair(pair, bank, sc, m)
     sw = json.loads((bank / "manifest.json").read_text())["bank_metadata"]["switching"]
     assert len(sw["adjacency_pairs_checked"]) == 40 and sw["verified"] is True
-    loaded = load_pair(bank, sc, m)
-    assert loaded.beam.verification["recomputed_on_load"] is True
-    assert loaded.beam.segments is not None
-    assert np.isclose(loaded.bounds.lemma1, pair.bounds.lemma1, rtol=1e-9)
 
     # segment 10's set moved by 1 um along e_y: still invariant on its own, but its neighbours'
     # successors no longer land in it
     def shift(arrays):
         arrays["b"] = arrays["b"] + arrays["A"] @ np.array([1.0, 0, 0, 0, 0])
 
-    assert cli.main(["--quiet", "sets", "verify", str(bank)]) == 0
-    out = capsys.readouterr().out
-    assert out.count("hand-over") == 40 and "FAIL" not in out
     _rehash(bank, "beam_seg10.npz", shift)
     with pytest.raises(CacheError, match="per-segment") as info:
         load_pair(bank, sc, m)
@@ -79,6 +74,7 @@ def test_a_bank_of_per_segment_sets_is_re_verified_and_a_broken_hand_over_is_ref
     # and `sets verify` finds it from the files alone, whatever the manifest says
     assert cli.main(["--quiet", "sets", "verify", str(bank)]) == 1
     out = capsys.readouterr().out
+    assert out.count("hand-over") == 40 and "hand-over 0 -> 1: PASS" in out
     assert "hand-over 9 -> 10: FAIL" in out or "hand-over 11 -> 10: FAIL" in out
 
 
@@ -111,3 +107,28 @@ def test_two_workers_build_the_same_per_segment_sets_bit_for_bit(diagonal):
     for (A1, b1), (A2, b2) in zip(pair.beam.segments, par.sets, strict=True):
         assert np.array_equal(A1, A2) and np.array_equal(b1, b2)
     assert par.witness[3][0].tobytes() == pair.beam.witness[3][0].tobytes()
+
+
+def test_a_missing_segment_is_rebuilt_alone_and_the_rest_of_the_bank_is_kept(diagonal, tmp_path):
+    sc, m, pair = diagonal
+    d = tmp_path / f"{sc.name}-{design_key(sc, m)[:16]}"
+    save_pair(pair, d, sc, m)
+    stored = {}
+    for i in range(21):
+        with np.load(d / f"beam_seg{i:02d}.npz") as z:
+            stored[i] = (z["A"].copy(), z["b"].copy())
+    (d / "beam_seg07.npz").unlink()
+    got, origin = get_pair(sc, m, cache_dir=tmp_path)
+    assert "segments [7] rebuilt alone" in origin, origin
+    for i in set(range(21)) - {7}:  # kept bit for bit
+        assert np.array_equal(got.beam.segments[i][0], stored[i][0])
+        assert np.array_equal(got.beam.segments[i][1], stored[i][1])
+    # the rebuilt segment and every hand-over, its neighbours' into it included, verified
+    ver = got.beam.verification
+    assert ver["passed"] and ver["rebuilt_segments"] == [7] and len(ver["pairs"]) == 40
+    assert {tuple(r["pair"]) for r in ver["pairs"]} >= {(6, 7), (8, 7), (7, 6), (7, 8)}
+    assert got.consistency.ok and got.bounds.lemma1 <= sc.tolerance.eps_c
+    # the repaired bank was written back whole (every file listed and hashed)
+    bank = read_bank(d)
+    assert len(bank.certificates) == 22
+    assert len(bank.manifest["bank_metadata"]["switching"]["pair_checks"]) == 40

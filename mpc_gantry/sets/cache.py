@@ -10,6 +10,7 @@ one whose stored models differ from the models this toolbox builds for the scena
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Callable
 from dataclasses import asdict
@@ -23,11 +24,12 @@ from invariant_sets import (
     CertificateError,
     Polytope,
     chain_successors,
+    load_certificate,
     read_bank,
     write_bank,
 )
 from mpc_gantry import __version__
-from mpc_gantry.errors import CacheError
+from mpc_gantry.errors import CacheError, NotCertifiableError
 from mpc_gantry.machine.parameters import Machine
 from mpc_gantry.models.budget import Allocation
 from mpc_gantry.models.lti import MM_S
@@ -53,7 +55,7 @@ from .problems import (
     head_problem_for,
     scenario_models,
 )
-from .switching import verify_segments
+from .switching import rebuild_segments, verify_segments
 
 __all__ = [
     "PRODUCER",
@@ -61,6 +63,7 @@ __all__ = [
     "default_cache_dir",
     "get_pair",
     "load_pair",
+    "repair_pair",
     "save_pair",
 ]
 
@@ -284,9 +287,44 @@ def _stored_segments(
     return AxisSet(
         problem=pb, A=A, b=b, algorithm=meta["algorithm"], status=meta["status"],
         iterations=meta["iterations"], facets=tuple(meta["facets_per_iteration"]),
-        wall_time_s=meta["wall_time_s"], verification=ver | {"recomputed_on_load": True},
+        wall_time_s=meta["wall_time_s"],
+        verification=ver | {"recomputed_on_load": True,
+                            "R_scale": meta["verification"].get("R_scale")},
         extents=axis_extents(pb, A, b, sets), witness=tuple(gains), segments=tuple(sets),
         successors=successors,
+    )
+
+
+def _repaired_segments(
+    directory: str | Path, pb: AxisProblem, meta: dict[str, Any], certs: dict[str, Certificate]
+) -> AxisSet:
+    """The per-segment sets of a bank with the missing, corrupted or stale segments rebuilt
+    alone against the stored ones (docs/theory.md §7.3), everything re-verified."""
+    sets: list[tuple[np.ndarray, np.ndarray] | None] = []
+    gains: list[tuple[np.ndarray, np.ndarray] | None] = []
+    for i, sys_i in enumerate(pb.systems):
+        c = certs.get(f"y{i}")
+        ok = c is not None and c.witness is not None and all(
+            np.allclose(c.arrays[n], getattr(sys_i, n), rtol=1e-10, atol=1e-12)
+            for n in _MODEL_ARRAYS)
+        sets.append((c.arrays["A"], c.arrays["b"]) if ok and c is not None else None)
+        gains.append(c.witness if ok and c is not None else None)
+    stale = [i for i, st in enumerate(sets) if st is None]
+    scale = meta.get("verification", {}).get("R_scale")
+    if not stale or len(stale) == len(sets) or scale is None:
+        raise CacheError(f"{directory}: no per-segment bank to repair (stale segments {stale})")
+    try:
+        seg = rebuild_segments(pb, sets, gains, float(scale))
+    except NotCertifiableError as exc:
+        raise CacheError(f"{directory}: {exc}") from None
+    centre = len(seg.sets) // 2
+    A, b = seg.sets[centre]
+    return AxisSet(
+        problem=pb, A=A, b=b, algorithm=meta["algorithm"], status=meta["status"],
+        iterations=meta["iterations"], facets=tuple(seg.info["facets"]),
+        wall_time_s=float(seg.info["wall_time_s"]), verification=seg.verification,
+        extents=axis_extents(pb, A, b, seg.sets), witness=seg.witness, segments=seg.sets,
+        successors=seg.successors,
     )
 
 
@@ -316,6 +354,15 @@ def load_pair(directory: str | Path, scenario: SetScenario, machine: Machine) ->
     except CertificateError as exc:
         raise CacheError(str(exc)) from None
     meta = bank.manifest.get("bank_metadata") or bank.manifest.get("metadata") or {}
+    certs = {c.metadata["caller"]["axis"] + str(c.metadata["caller"]["segment"]): c
+             for c in bank.certificates}
+    return _pair_from(directory, scenario, machine, meta, certs, repair=False)
+
+
+def _pair_from(directory: str | Path, scenario: SetScenario, machine: Machine,
+               meta: dict[str, Any], certs: dict[str, Certificate], repair: bool) -> SetPair:
+    """The pair of a bank's certificates for this scenario, every piece of evidence recomputed;
+    with ``repair``, per-segment beam sets that are missing or stale are rebuilt alone."""
     key = design_key(scenario, machine)
     if meta.get("design_key") != key:
         raise _stale(directory, f"stale set bank (built for design "
@@ -329,10 +376,9 @@ def load_pair(directory: str | Path, scenario: SetScenario, machine: Machine) ->
     hp = head_problem_for(scenario, sm, alloc, budget, e_meas, delay)
     bp = beam_problem_for(scenario, sm, alloc, meta["beam"]["info"]["f_bar_N"], budget, e_meas,
                           delay)
-    certs = {c.metadata["caller"]["axis"] + str(c.metadata["caller"]["segment"]): c
-             for c in bank.certificates}
     head = _stored_axis(directory, hp, meta["head"], certs)
-    beam = _stored_axis(directory, bp, meta["beam"], certs)
+    beam = (_repaired_segments(directory, bp, meta["beam"], certs) if repair
+            else _stored_axis(directory, bp, meta["beam"], certs))
     f_bar = head_force_bound(sm.cp, head.extents["x_dot_m"] * MM_S)
     if not np.isclose(f_bar, meta["beam"]["info"]["f_bar_N"], rtol=1e-9, atol=0.0):
         raise CacheError(f"{directory}: the beam set was computed for a head force bound "
@@ -352,6 +398,54 @@ def load_pair(directory: str | Path, scenario: SetScenario, machine: Machine) ->
         grid=sm.grid,
         budget=budget,
     )
+
+
+def repair_pair(directory: str | Path, scenario: SetScenario, machine: Machine
+                ) -> tuple[SetPair, list[int]]:
+    """A per-segment bank with some beam segments missing, corrupted or stale: those segments
+    are rebuilt alone against the stored ones, the whole pair is re-verified and written back.
+
+    Parameters
+    ----------
+    directory : str or Path
+        The bank directory.
+    scenario : Scenario
+        The scenario the pair is wanted for.
+    machine : Machine
+        The machine the pair is wanted for.
+
+    Returns
+    -------
+    pair : SetPair
+        The verified pair.
+    rebuilt : list of int
+        The segments rebuilt.
+
+    Raises
+    ------
+    CacheError
+        When the manifest, the head set or the design is unusable, the bank is not per-segment,
+        or the rebuilt segments do not hand over (then the whole bank is rebuilt).
+    """
+    d = Path(directory)
+    try:
+        manifest = json.loads((d / "manifest.json").read_text(encoding="utf-8"))
+        meta = manifest["bank_metadata"]
+        listed = [str(e["file"]) for e in manifest["sets"]]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise CacheError(f"{d}: unreadable manifest ({exc})") from None
+    if not meta.get("beam", {}).get("segmented"):
+        raise CacheError(f"{d}: not a per-segment bank")
+    certs: dict[str, Certificate] = {}
+    for f in listed:
+        try:
+            c = load_certificate(d / f, rebuild_hint=REBUILD_COMMAND)
+        except CertificateError:
+            continue  # a segment that is missing or corrupted is rebuilt; the head is required
+        certs[c.metadata["caller"]["axis"] + str(c.metadata["caller"]["segment"])] = c
+    pair = _pair_from(d, scenario, machine, meta, certs, repair=True)
+    save_pair(pair, d, scenario, machine)
+    return pair, list(pair.beam.verification.get("rebuilt_segments", []))
 
 
 def default_cache_dir() -> Path:
@@ -398,6 +492,12 @@ def get_pair(
             return load_pair(d, scenario, machine), "cache"
         except CacheError as exc:
             note = f" (cached bank refused: {exc})"
+        try:
+            # per-segment sets: only what is missing or stale is rebuilt (docs/theory.md §7.3)
+            pair, redone = repair_pair(d, scenario, machine)
+            return pair, f"cache with segments {redone} rebuilt alone{note}"
+        except CacheError:
+            pass
     pair = compute_pair(scenario, machine, progress=progress)
     d.parent.mkdir(parents=True, exist_ok=True)
     save_pair(pair, d, scenario, machine)

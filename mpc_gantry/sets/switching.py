@@ -39,6 +39,7 @@ __all__ = [
     "SegmentSets",
     "check_crossing",
     "handover_target",
+    "rebuild_segments",
     "segment_gains",
     "segment_map",
     "segmented_sets",
@@ -266,9 +267,59 @@ def segmented_sets(problem: AxisProblem, verify_set: bool = True, n_jobs: int = 
                 raise NotCertifiableError(f"{problem.axis}-axis per-segment sets failed "
                                           f"independent verification: {ver['message']}")
         info["wall_time_s"] = time.perf_counter() - t0
-        return SegmentSets(sets, gains, graph, ver, info)
+        # the weighting is kept so that one segment can be rebuilt with its own witness later
+        return SegmentSets(sets, gains, graph, ver | {"R_scale": scale}, info)
     raise NotCertifiableError(f"{problem.axis}-axis: no per-segment hand-over safe sets: "
                               + "; ".join(why))
+
+
+def rebuild_segments(problem: AxisProblem, sets: list[tuple[np.ndarray, np.ndarray] | None],
+                     witness: list[Gain | None], scale: float) -> SegmentSets:
+    """Rebuild the segments whose set is ``None`` alone, the others held as stored, and verify
+    the whole bank again (docs/theory.md §7.3).
+
+    The rebuilt segments get their designed witness (``R`` scaled by ``scale``, the bank's); the
+    kept ones keep their stored witness and arrays, bit for bit. Every segment and every ordered
+    hand-over is checked afterwards, the kept neighbours' hand-overs into a rebuilt set included.
+
+    Parameters
+    ----------
+    problem : AxisProblem
+        The axis problem the bank was built for.
+    sets : list of (A, b) or None
+        The stored sets; ``None`` for a missing, corrupted or stale segment.
+    witness : list of (K, K_a) or None
+        The stored witnesses (``None`` where the set is).
+    scale : float
+        The bank's witness weighting (``R_scale`` of its verification record).
+
+    Raises
+    ------
+    NotCertifiableError
+        When the rebuilt sets do not hand over (the caller then rebuilds the whole bank).
+    """
+    t0 = time.perf_counter()
+    stale = [i for i, st in enumerate(sets) if st is None]
+    designed = segment_gains(problem, scale)
+    gains = tuple(w if w is not None and sets[i] is not None else designed[i]
+                  for i, w in enumerate(witness))
+    fixed = {i: Polytope(*st) for i, st in enumerate(sets) if st is not None}
+    graph = chain_successors(len(problem.systems))
+    res = rpi_switched(problem.systems, [Polytope(A, b) for A, b in problem.segment_S],
+                       Polytope(problem.C_A, problem.C_b), [g[0] for g in gains],
+                       [g[1] for g in gains], graph, fixed=fixed)
+    if not res.converged:
+        raise NotCertifiableError(f"segments {stale} rebuilt alone: {res.message}")
+    new = tuple(st if st is not None else (np.array(res.P[i].A), np.array(res.P[i].b))
+                for i, st in enumerate(sets))
+    ver = verify_segments(problem, new, gains, graph)
+    if not ver["passed"]:
+        raise NotCertifiableError(f"segments {stale} rebuilt alone do not hand over: "
+                                  f"{ver['message']}")
+    info = {"R_scale": scale, "rounds": res.iterations, "facets": [len(b) for _, b in new],
+            "wall_time_s": time.perf_counter() - t0, "rebuilt": stale}
+    return SegmentSets(new, gains, graph, ver | {"R_scale": scale, "rebuilt_segments": stale},
+                       info)
 
 
 def handover_target(sets: tuple[tuple[np.ndarray, np.ndarray], ...],
