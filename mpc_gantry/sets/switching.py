@@ -36,6 +36,7 @@ from .problems import AxisProblem, tracking_gain
 
 __all__ = [
     "R_SCALES",
+    "SEGMENT_TIME_BUDGET_S",
     "SegmentSets",
     "check_crossing",
     "handover_target",
@@ -49,6 +50,11 @@ __all__ = [
 #: Scalings of the LQR input weight tried for the per-segment witnesses (softer first: a stiff
 #: gain on one model overshoots the input limit on its neighbours' sets).
 R_SCALES = (100.0, 1000.0, 10.0, 1.0)
+#: Wall-time cap of the per-segment construction over all weightings [s]: the shipped cases
+#: take 2.5-9 s on a loaded 2-core machine, while a case that ends empty can grow facets for
+#: minutes first (measured: 192 s on the 7-segment circle with a 5 % parameter box); past the
+#: cap the sets count as not found (never as found).
+SEGMENT_TIME_BUDGET_S = 20.0
 
 Gain = tuple[np.ndarray, np.ndarray]
 
@@ -249,9 +255,14 @@ def segmented_sets(problem: AxisProblem, verify_set: bool = True, n_jobs: int = 
     t0 = time.perf_counter()
     why = []
     for scale in R_SCALES:
+        left = SEGMENT_TIME_BUDGET_S - (time.perf_counter() - t0)
+        if left <= 0.0:
+            why.append(f"time budget {SEGMENT_TIME_BUDGET_S:g} s spent")
+            break
         gains = segment_gains(problem, scale)
         res = rpi_switched(problem.systems, S, C, [g[0] for g in gains], [g[1] for g in gains],
-                           graph, map_fn=None if n_jobs == 1 else segment_map(n_jobs))
+                           graph, map_fn=None if n_jobs == 1 else segment_map(n_jobs),
+                           time_budget_s=left)
         if not res.converged:
             why.append(f"R x {scale:g}: {res.message}")
             continue
