@@ -41,6 +41,7 @@ from mpc_gantry.machine.plant import DriveForce
 from mpc_gantry.motion.paths import ToolPath
 from mpc_gantry.workflows.campaign_paths import build_run_path
 from mpc_gantry.workflows.certification import contour_bound_for_path, judge
+from mpc_gantry.workflows.declared_draws import with_factors
 from mpc_gantry.workflows.runs import (
     build_limits,
     build_plant,
@@ -169,14 +170,11 @@ def perturbed_machine(machine: Machine, factors: dict[str, float]) -> Machine:
     InputError
         A name that is not a parameter of the machine.
     """
-    p = machine.params
-    kw = {}
-    for name, f in factors.items():
-        if not hasattr(p, name):
+    for name in factors:
+        if not hasattr(machine.params, name):
             raise InputError("factors", name, f"a parameter of a {machine.kind} machine")
-        kw[name] = getattr(p, name) * float(f)
-    return dataclasses.replace(machine, params=dataclasses.replace(p, **kw),
-                               name=f"{machine.name} (perturbed)")
+    scaled = with_factors(machine, {k: float(f) for k, f in factors.items()})
+    return dataclasses.replace(scaled, name=f"{machine.name} (perturbed)")
 
 
 # ----------------------------------------------------------------------------------- faults
