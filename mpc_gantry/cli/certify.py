@@ -7,6 +7,7 @@ import argparse
 import json
 
 from mpc_gantry.cli.exit_codes import EXIT_FAIL, EXIT_OK
+from mpc_gantry.cli.part_options import add_part_options, part_scenario_from_args
 from mpc_gantry.cli.progress import Progress
 
 __all__ = ["register"]
@@ -14,15 +15,9 @@ __all__ = ["register"]
 
 def _cmd_certify_part(args: argparse.Namespace) -> int:
     from mpc_gantry.reports.certification import write_report
-    from mpc_gantry.workflows.part_certification import (
-        certify_part_scenario,
-        part_base_scenario,
-        part_scenario,
-    )
+    from mpc_gantry.workflows.part_certification import certify_part_scenario
 
-    base = part_base_scenario(args.scenario, args.machine, args.eps_c)
-    sc = part_scenario(base, args.part, eps_c=args.eps_c, feed=args.feed, offset=args.offset,
-                       corners=args.corners, corner_tolerance=args.corner_tol)
+    sc = part_scenario_from_args(args)
     prog = Progress(args.quiet)
     pc = certify_part_scenario(sc, cache_dir=args.cache, progress=prog)
     prog.done()
@@ -93,23 +88,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         What ``ArgumentParser.add_subparsers`` returned; each subcommand sets ``func``.
     """
     c = subparsers.add_parser("certify", help="certify a cut: sets, closed loop, report")
-    c.add_argument("scenario", nargs="?", default=None,
-                   help="scenario file or name (a part scenario, or the settings for --part)")
-    c.add_argument("--part", default=None,
-                   help="part program to certify (.nc .gcode .ngc .dxf; docs/part_programs.md)")
-    c.add_argument("--machine", default=None,
-                   help="machine of the part (its template scenarios/parts/NAME.toml gives "
-                        "the settings when no scenario is named)")
-    c.add_argument("--eps-c", type=float, default=None,
-                   help="contour tolerance [m] (required unless a scenario gives it)")
-    c.add_argument("--feed", type=float, default=None,
-                   help="feed of every cut [m/s] (default: the program's F; required for DXF)")
-    c.add_argument("--offset", type=float, nargs=2, default=None, metavar=("X", "Y"),
-                   help="placement of the part's origin on the bed [m]")
-    c.add_argument("--corners", choices=("stop", "blend"), default=None,
-                   help="stop at every corner, or blend corners between lines")
-    c.add_argument("--corner-tol", type=float, default=None,
-                   help="corner allowance [m] of --corners blend")
+    add_part_options(c)
     c.add_argument("--out", required=True, help="directory for report.html and summary.json")
     c.add_argument("--cache", default=None, help="set-bank cache directory")
     c.add_argument("--rebuild", action="store_true", help="recompute the set bank")

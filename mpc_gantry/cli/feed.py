@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 
 from mpc_gantry.cli.exit_codes import EXIT_FAIL, EXIT_OK
+from mpc_gantry.cli.part_options import add_part_options, part_scenario_from_args
 
 __all__ = ["register"]
 
@@ -14,17 +15,11 @@ __all__ = ["register"]
 def _cmd_feed(args: argparse.Namespace) -> int:
     # the API is imported when the subcommand runs, so that ``mpc-gantry --help`` stays fast
     from mpc_gantry.reports.certification import write_report
-    from mpc_gantry.workflows.part_certification import (
-        part_base_scenario,
-        part_of_scenario,
-        part_scenario,
-    )
+    from mpc_gantry.workflows.part_certification import part_of_scenario
     from mpc_gantry.workflows.part_feed import contour_program, fastest_feed
 
     say = (lambda msg: None) if args.quiet else (lambda msg: print(f"[mpc-gantry] {msg}"))
-    base = part_base_scenario(args.scenario, args.machine, args.eps_c)
-    sc = part_scenario(base, args.part, eps_c=args.eps_c, feed=args.feed, offset=args.offset,
-                       corners=args.corners, corner_tolerance=args.corner_tol)
+    sc = part_scenario_from_args(args)
     part = fastest_feed(sc, cache_dir=args.cache, progress=say)
     found = [part]
     if not args.no_contours:
@@ -59,18 +54,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         What ``ArgumentParser.add_subparsers`` returned; each subcommand sets ``func``.
     """
     f = subparsers.add_parser("feed", help="fastest certified feed of a part (bisection)")
-    f.add_argument("scenario", nargs="?", default=None,
-                   help="a part scenario, or the settings for --part")
-    f.add_argument("--part", default=None, help="part program (.nc .gcode .ngc .dxf)")
-    f.add_argument("--machine", default=None, help="machine (its scenarios/parts/NAME.toml)")
-    f.add_argument("--eps-c", type=float, default=None,
-                   help="contour tolerance [m] (required unless a scenario gives it)")
-    f.add_argument("--feed", type=float, default=None,
-                   help="starting feed of every cut [m/s] (default: the program's F)")
-    f.add_argument("--offset", type=float, nargs=2, default=None, metavar=("X", "Y"),
-                   help="placement of the part's origin on the bed [m]")
-    f.add_argument("--corners", choices=("stop", "blend"), default=None)
-    f.add_argument("--corner-tol", type=float, default=None, help="corner allowance [m]")
+    add_part_options(f)
     f.add_argument("--no-contours", action="store_true", help="search the whole part only")
     f.add_argument("--out", required=True, help="directory for report.html and summary.json")
     f.add_argument("--cache", default=None, help="set-bank cache directory")
