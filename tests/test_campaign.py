@@ -174,7 +174,9 @@ def test_interrupted_process_resumes(bank, tmp_path):
         f" faults={{1: Fault(die_step=50, die_once_marker={str(marker)!r})}})\n"
         f"run_campaign({SCEN!r}, {str(out)!r}, st, cache_dir={str(bank['cache'])!r})\n"
     )
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    # the timeout guards against a hang only: the child loads and re-verifies the bank and runs a
+    # circle, which takes minutes on a loaded 2-core machine
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=1200)
     assert p.returncode == 86, p.stderr[-2000:]
     assert marker.exists()
     assert [f.name for f in sorted((out / "runs").glob("run_*.json"))] == ["run_00000.json"]

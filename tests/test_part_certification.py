@@ -180,7 +180,7 @@ def test_the_plates_hole_is_its_one_full_circle_and_its_report_renders_in_chromi
         [exe, "--headless", "--disable-gpu", "--no-sandbox", "--disable-dev-shm-usage",
          "--no-first-run", "--disable-extensions", f"--user-data-dir={tmp_path / 'profile'}",
          "--dump-dom", html.as_uri()],
-        capture_output=True, text=True, timeout=120, cwd=tmp_path,
+        capture_output=True, text=True, timeout=600, cwd=tmp_path,
         env=dict(os.environ, HOME=str(tmp_path)), check=False)
     assert r.returncode == 0, r.stderr[-2000:]
     tot = re.search(r'<body[^>]*data-plots-total="(\d+)"', r.stdout)

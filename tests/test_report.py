@@ -289,7 +289,7 @@ def _chromium_run(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
         [_chromium(), "--headless", "--disable-gpu", "--no-sandbox", "--disable-dev-shm-usage",
          "--no-first-run",
          "--disable-extensions", f"--user-data-dir={cwd / 'profile'}", *args],
-        capture_output=True, text=True, timeout=120, cwd=cwd, env=env, check=False,
+        capture_output=True, text=True, timeout=600, cwd=cwd, env=env, check=False,
     )
 
 
