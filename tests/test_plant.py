@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 
@@ -615,6 +616,37 @@ def test_delay_shifts_response_by_exactly_k_samples(etel):
         np.testing.assert_array_equal(histk[n + k], hist0[n])
 
 
+def test_a_fractional_delay_holds_the_previous_input_for_that_part_of_the_sample(laser):
+    """Delay 0.3: the first 0.3 Ts of each sample still run on the previous input. Checked
+    against two undelayed plants whose samples are the two pieces (0.3 Ts on the old input,
+    then 0.7 Ts on the new), composed through the public API only."""
+    f, Ts = 0.3, 1e-3
+    rng = np.random.default_rng(1)
+    us = rng.uniform(-5.0, 5.0, size=(12, 3))
+    opts = PlantOptions(saturate=False, substeps=10)
+    pf = GantryPlant(laser, Ts, dataclasses.replace(opts, input_delay_fraction=f))
+    first = GantryPlant(laser, f * Ts, dataclasses.replace(opts, substeps=3))
+    rest = GantryPlant(laser, (1 - f) * Ts, dataclasses.replace(opts, substeps=7))
+    state, prev = np.zeros(6), np.zeros(3)
+    for u in us:
+        pf.step(u)
+        first.reset(state[:3], state[3:])
+        first.step(prev)
+        rest.reset(first.state[:3], first.state[3:])
+        rest.step(u)
+        state, prev = rest.state, u
+        np.testing.assert_allclose(pf.state, state, rtol=0, atol=1e-15)
+        np.testing.assert_array_equal(pf.applied_input(), u)
+    # and it is a delay: the response lies between no delay and a whole sample of it
+    p0 = GantryPlant(laser, Ts, opts)
+    p1 = GantryPlant(laser, Ts, dataclasses.replace(opts, input_delay_steps=1))
+    pf.reset((0.0, 0.0, 0.0))
+    for p in (p0, p1, pf):
+        p.step((5.0, 5.0, 5.0))
+    assert p1.state[4] == 0.0 < pf.state[4] < p0.state[4]
+    assert pf.state[4] == pytest.approx((1 - f) * p0.state[4], rel=0.01)
+
+
 def test_noise_has_stated_std(laser):
     sd = 2e-6
     p = GantryPlant(laser, 1e-3, PlantOptions(quantise=False, noise_std_m=sd, seed=7))
@@ -637,6 +669,10 @@ def test_bad_options_and_inputs_raise_input_error(laser, etel):
     with pytest.raises(InputError) as e:
         PlantOptions(input_delay_steps=1.5)
     assert e.value.field == "options.input_delay_steps"
+    for bad in (1.0, -0.1, float("nan")):
+        with pytest.raises(InputError) as e:
+            PlantOptions(input_delay_fraction=bad)
+        assert e.value.field == "options.input_delay_fraction"
     with pytest.raises(InputError) as e:
         GantryPlant(laser, 0.0)
     assert e.value.field == "Ts"

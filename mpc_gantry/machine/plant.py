@@ -134,6 +134,10 @@ class PlantOptions:
     input_delay_steps : int
         The input given at step k is applied during sample k + input_delay_steps (zero input
         before that).
+    input_delay_fraction : float
+        A further fraction ``f`` of a sample in ``[0, 1)``: during the first ``f Ts`` of each
+        sample the previous input still acts, the new one for the remaining ``(1 - f) Ts`` (a
+        computation delay of ``input_delay_steps + f`` samples).
     seed : int or None
         Seed of the noise generator.
     coulomb : bool
@@ -156,6 +160,7 @@ class PlantOptions:
     coulomb_v_scale_mps: float = 3e-3
     drive_forces: tuple[DriveForce, ...] = ()
     noise_bound_m: float = 0.0
+    input_delay_fraction: float = 0.0
 
     def __post_init__(self) -> None:
         # Counts are stored as int (an integral float such as 4.0 from a file is one).
@@ -169,6 +174,8 @@ class PlantOptions:
         check_number("options.noise_bound_m", self.noise_bound_m, unit="m", low=0.0, high=1e-3)
         d = check_int("options.input_delay_steps", self.input_delay_steps, low=0, high=1000)
         object.__setattr__(self, "input_delay_steps", d)
+        check_number("options.input_delay_fraction", self.input_delay_fraction, unit="samples",
+                     low=0.0, high=1.0, high_open=True)
         if self.seed is not None:
             object.__setattr__(self, "seed", check_int("options.seed", self.seed, low=0))
         check_number("options.coulomb_v_scale_mps", self.coulomb_v_scale_mps, unit="m/s",
@@ -456,7 +463,8 @@ class GantryPlant:
         return self._t
 
     def applied_input(self) -> np.ndarray:
-        """Input applied during the last step (after saturation and delay) [A] or [N]."""
+        """Input applied during the last step (after saturation and delay) [A] or [N]; with a
+        fractional delay, the one in effect at its end (the previous one acted before)."""
         return np.array(self._u_applied)
 
     # ------------------------------------------------------------------ stepping
@@ -482,8 +490,17 @@ class GantryPlant:
         if self.options.input_delay_steps:
             self._delay.append((ux, u1, u2))
             ux, u1, u2 = self._delay.popleft()
+        f = self.options.input_delay_fraction
+        if f > 0.0:
+            # the previous input acts for f Ts, the new one for the rest of the sample; each
+            # piece gets its share of the substeps (at least one), so h never grows
+            n_old = max(1, math.ceil(f * self.substeps))
+            n_new = max(1, math.ceil((1.0 - f) * self.substeps))
+            self._integrate(*self._u_applied, n_old, f * self.Ts / n_old)
+            self._integrate(ux, u1, u2, n_new, (1.0 - f) * self.Ts / n_new)
+        else:
+            self._integrate(ux, u1, u2, self.substeps, self._h)
         self._u_applied = (ux, u1, u2)
-        self._integrate(ux, u1, u2, self.substeps)
         self._k += 1
         self._t = self._k * self.Ts
         return self.measure()
@@ -513,9 +530,8 @@ class GantryPlant:
 
         return f
 
-    def _integrate(self, ux: float, u1: float, u2: float, n: int) -> None:
+    def _integrate(self, ux: float, u1: float, u2: float, n: int, h: float) -> None:
         f = self._acc
-        h = self._h
         h2 = 0.5 * h
         h6 = h / 6.0
         x, y, th, xd, yd, thd = self._s

@@ -353,8 +353,10 @@ def judge(
           "achieved per-axis errors exceed the certified per-axis bounds")
     if machine is not None:
         _judge_declarations(machine, res, check)
+        frac = (plant_options.input_delay_fraction if plant_options is not None
+                else scenario.plant.input_delay_fraction)
         _judge_delay(machine, pair, scenario.plant.input_delay_steps
-                     if plant_delay is None else plant_delay, check)
+                     if plant_delay is None else plant_delay, frac, check)
         _judge_plant(machine, plant_machine, plant_options, check)
     return ("PASS" if not fails else "FAIL"), (fails if fails else ok)
 
@@ -393,7 +395,7 @@ def _judge_declarations(machine: Machine, res: SimulationResult,
               " m): the certificate does not cover this noise")
 
 
-def _judge_delay(machine: Machine, pair: SetPair, plant: int,
+def _judge_delay(machine: Machine, pair: SetPair, plant: int, plant_fraction: float,
                  check: Callable[[bool, str, str], None]) -> None:
     """The declared computation delay must be what the sets model and what the plant has."""
     delay = machine.uncertainty.delay
@@ -407,10 +409,11 @@ def _judge_delay(machine: Machine, pair: SetPair, plant: int,
           if delay.samples else "no computation delay declared",
           f"the sets model a delay of {sorted(modelled)} samples, the machine declares "
           f"{delay.samples}")
-    check(plant == delay.samples,
-          f"the simulated plant's input delay ({plant} samples) is the declared one",
-          f"the simulated plant's input delay ({plant} samples) is not the declared delay "
-          f"({delay.samples} samples): the run does not test the certificate's machine")
+    simulated = plant + plant_fraction
+    check(simulated == delay.total,
+          f"the simulated plant's input delay ({simulated:g} samples) is the declared one",
+          f"the simulated plant's input delay ({simulated:g} samples) is not the declared delay "
+          f"({delay.total:g} samples): the run does not test the certificate's machine")
 
 
 def certify(

@@ -188,6 +188,8 @@ class PlantSpec:
         Encoder noise standard deviation [m] (Gaussian, unbounded).
     input_delay_steps : int
         Input delay [samples].
+    input_delay_fraction : float
+        A further fraction of a sample of input delay, in ``[0, 1)`` [samples].
     substeps : int or None
         RK4 steps per sample; None lets the plant choose.
     seed : int
@@ -208,6 +210,7 @@ class PlantSpec:
     seed: int = 0
     noise_bound_m: float = 0.0
     mismatch: str = "none"
+    input_delay_fraction: float = 0.0
 
     def to_options(self, **overrides: Any) -> PlantOptions:
         """The :class:`~mpc_gantry.machine.plant.PlantOptions` this spec describes.
@@ -320,16 +323,17 @@ class _Reader:
         return self.data[key]
 
     def number(self, key: str, default: Any = ..., lo: float | None = None,
-               hi: float | None = None, lo_open: bool = False, unit: str = "") -> Any:
-        """A finite number in ``[lo, hi]`` (``(lo, hi]`` if ``lo_open``), as a float; None when
-        the field is absent and the default is None."""
+               hi: float | None = None, lo_open: bool = False, unit: str = "",
+               hi_open: bool = False) -> Any:
+        """A finite number in ``[lo, hi]`` (open at ``lo`` if ``lo_open``, at ``hi`` if
+        ``hi_open``), as a float; None when the field is absent and the default is None."""
         v = self.get(key, default)
         if v is None and default is None:
             return None
         return check_number(self._f(key), v, unit=unit,
                             low=-math.inf if lo is None else lo,
                             high=math.inf if hi is None else hi,
-                            low_open=lo_open, source=self.source)
+                            low_open=lo_open, high_open=hi_open, source=self.source)
 
     def integer(self, key: str, default: Any = ..., lo: int | None = None,
                 hi: int | None = None) -> int:
@@ -579,6 +583,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         quantise=pl.boolean("quantise", p0.quantise),
         noise_std_m=pl.number("noise_std_m", p0.noise_std_m, lo=0.0, hi=1e-3, unit="m"),
         input_delay_steps=pl.integer("input_delay_steps", p0.input_delay_steps, lo=0, hi=100),
+        input_delay_fraction=pl.number("input_delay_fraction", p0.input_delay_fraction, lo=0.0,
+                                       hi=1.0, unit="samples", hi_open=True),
         substeps=sub,
         seed=pl.integer("seed", p0.seed, lo=0, hi=2**63 - 1),
         noise_bound_m=pl.number("noise_bound_m", p0.noise_bound_m, lo=0.0, hi=1e-3, unit="m"),
