@@ -26,16 +26,6 @@ from mpc_gantry.workflows.runs import (
 from mpc_gantry.workflows.scenario import load_scenario
 from mpc_gantry.workflows.simulation import simulate
 
-GOAL_BOX = """
-[uncertainty]
-Me = { rel = 0.05, source = "test: goal box" }
-Mt = { rel = 0.05, source = "test: goal box" }
-J0 = { rel = 0.05, source = "test: goal box" }
-kx = { rel = 0.05, source = "test: goal box" }
-ky = { rel = 0.05, source = "test: goal box" }
-kr = { rel = 0.10, source = "test: goal box" }
-"""
-
 
 def _variant(src: Path, tmp: Path, name: str, *, plant: dict | None = None,
              extra: str = "", sets: dict | None = None) -> Path:
@@ -212,10 +202,15 @@ def test_bad_declared_uncertainty_is_exit_2_with_one_line_naming_the_field(
 
 @pytest.mark.slow
 def test_the_margin_search_returns_a_verified_scale_and_what_dominates(circle_7seg, tmp_path):
-    boxed = _variant(circle_7seg, tmp_path, "goal_box", extra=GOAL_BOX)
+    # A box the head set limits: every trial decides on the head set or the common beam set,
+    # which keeps the search at seconds per trial (the goal box's trials end in the per-segment
+    # construction, 70-90 s each; its lambda* is measured in docs/design-decisions.md §10).
+    head_box = ('\n[uncertainty]\nkx = { rel = 0.3, source = "test" }\n'
+                'Me = { rel = 0.3, source = "test" }\n')
+    boxed = _variant(circle_7seg, tmp_path, "head_box", extra=head_box)
     res = robustness_margin(str(boxed), rel_tol=0.3, lambda_max=4.0)
     lam = res["lambda_star"]
-    assert 0.0 < lam < 1.0  # the goal box is not certifiable with this set machinery (docs)
+    assert 0.0 < lam < 1.0  # 30 % on the head's acceleration per ampere is not certifiable
     assert res["certified"] is not None and res["certified"]["euclidean_m"] <= 1.5e-3
     lo, hi = res["bracket"]
     assert lo == lam and hi > lam and (hi - lam) / hi <= 0.3 + 1e-9
@@ -231,6 +226,10 @@ def test_the_margin_search_returns_a_verified_scale_and_what_dominates(circle_7s
     dom = res["dominant_terms_at_declared_box"]
     assert set(dom) == {"x", "y.F_d1", "y.F_d2"}
     assert all(d["value"] > 0 for d in dom.values())
+    # by hand: the largest |kx'/Me' - kx/Me| over the box is at kx +30 %, Me -30 %:
+    # (1.3/0.7 - 1) kx/Me = 0.857 * 60/35 m/s^2 per A, times i_x_max = 10 A
+    assert dom["x"]["term"] == "acceleration per ampere kx/Me"
+    assert dom["x"]["value"] == pytest.approx((1.3 / 0.7 - 1.0) * 60.0 / 35.0 * 10.0, rel=1e-12)
 
 
 def test_the_margin_of_an_exact_machine_is_refused_as_unbounded(circle_7seg, capsys):
