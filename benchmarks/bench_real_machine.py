@@ -1,13 +1,15 @@
-"""Cost of the real-machine design (encoders only, one sample of delay), side by side in one run.
+"""Cost of the real-machine design against the nominal one, side by side in one run.
 
 Not a test: prints a table and writes ``benchmarks/results/bench_real_machine.json``.
 
 Two designs of the same scenario are built from scratch in a temporary cache and certified on the
 high-fidelity plant, one after the other in one process:
 
-* ``no delay``: the scenario as shipped (encoders only: velocities rebuilt from two readings);
-* ``delay 1``: the same with ``[uncertainty] delay = { samples = 1 }`` declared and the plant's
-  ``input_delay_steps = 1`` (the pending inputs and the head force as states: head 4, beam 8).
+* ``declared``: the scenario as shipped (``yuan2019_circle``: encoders only, one sample of delay
+  declared and modelled, the declared parameter box and noise bound, a plant drawn inside the box
+  with the delay and bounded noise);
+* ``nominal``: the same scenario with its ``[uncertainty]`` table removed and an exact plant
+  (no delay, no noise beyond the encoder's rounding, no mismatch): the design before issue 10.
 
 For each: the offline time (set computation and verification, cold), the time to load and
 re-verify the stored bank, the online MPC solve times per axis (median, p99, from the run's own
@@ -38,14 +40,15 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 
 
-def _delayed_copy(src: Path, out: Path) -> Path:
+def _nominal_copy(src: Path, out: Path) -> Path:
+    """The scenario without its declared uncertainty, on an exact, undelayed, noiseless plant."""
     text = src.read_text()
-    text = re.sub(r'name = "[^"]+"', 'name = "delayed"', text, count=1)
-    if re.search(r"(?m)^input_delay_steps = .*$", text):
-        text = re.sub(r"(?m)^input_delay_steps = .*$", "input_delay_steps = 1", text)
-    else:
-        text = text.replace("[plant]\n", "[plant]\ninput_delay_steps = 1\n", 1)
-    text += '\n[uncertainty]\ndelay = { samples = 1, source = "benchmark" }\n'
+    text = re.sub(r'name = "[^"]+"', 'name = "nominal"', text, count=1)
+    # the [uncertainty] table runs to the next table or the end of the file
+    text = re.sub(r"(?ms)^\[uncertainty\]\n.*?(?=^\[|\Z)", "", text)
+    for key, value in (("input_delay_steps", "0"), ("noise_bound_m", "0.0"),
+                       ("mismatch", '"none"')):
+        text = re.sub(rf"(?m)^{key} = .*$", f"{key} = {value}", text)
     out.write_text(text)
     return out
 
@@ -86,8 +89,8 @@ def main() -> None:
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as tmp:
         t = Path(tmp)
-        rows.append(_measure("no delay", src, t / "sets0"))
-        rows.append(_measure("delay 1", _delayed_copy(src, t / "delayed.toml"), t / "sets1"))
+        rows.append(_measure("nominal", _nominal_copy(src, t / "nominal.toml"), t / "sets0"))
+        rows.append(_measure("declared", src, t / "sets1"))
     head = ("design", "verdict", "states", "facets", "sets [s]", "cold [s]", "load [s]",
             "median [us] x/y", "p99 [us] x/y", "certified [um]", "achieved [um]", "W use")
     print(" | ".join(head))
