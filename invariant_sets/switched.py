@@ -143,6 +143,18 @@ def _add_rows(P: Polytope, C: Polytope, cand: Polytope, it: int
     return fA, fb, P, False
 
 
+def _cap_reason(P: Sequence[Polytope], facet_cap: int | None, time_budget_s: float | None,
+                t0: float) -> str | None:
+    """Why the construction stops before converging (``None``: it goes on)."""
+    if facet_cap is not None:
+        big = [s for s, p in enumerate(P) if p.n_facets > facet_cap]
+        if big:
+            return f"facet cap {facet_cap} reached (mode {big[0]}: {P[big[0]].n_facets} rows)"
+    if time_budget_s is not None and time.perf_counter() - t0 > time_budget_s:
+        return f"time budget {time_budget_s} s reached"
+    return None
+
+
 RoundTask = tuple[LinearSystem, np.ndarray, np.ndarray, list[tuple[np.ndarray, np.ndarray]],
                   Polytope, Polytope, float, int]
 #: ``map_fn(function, tasks)`` -> the results in task order (e.g. a process pool's ``map``).
@@ -171,6 +183,7 @@ def rpi_switched(
     time_budget_s: float | None = None,
     map_fn: MapFn | None = None,
     fixed: Mapping[int, Polytope] | None = None,
+    facet_cap: int | None = None,
 ) -> SwitchedResult:
     """Per-mode closed-loop invariant sets whose successors land in every successor mode's set.
 
@@ -192,7 +205,9 @@ def rpi_switched(
     margin : float
         Built-in certification margin on every propagated row (distance on unit rows).
     time_budget_s : float, optional
-        Wall-time cap [s] (status ``"cap_reached"``).
+        Wall-time cap [s] (status ``"cap_reached"``). An outcome decided by it depends on the
+        machine's speed: a caller whose result must be reproducible caps by ``max_iter`` and
+        ``facet_cap`` instead.
     map_fn : callable, optional
         ``map_fn(function, tasks)`` returning the results in task order: runs the modes of a
         round (a caller's process pool); default in this process. The result does not depend
@@ -201,6 +216,9 @@ def rpi_switched(
         Modes whose sets are given and kept as they are (a stored bank's segments): their rows
         are pulled back into the other modes, they gain none. Whether the fixed modes' own
         successors land in the new sets is not part of this construction: check it.
+    facet_cap : int, optional
+        Cap on the rows of any one mode's ``P_s`` after a round (status ``"cap_reached"``, never
+        ``"converged"``): a deterministic bound on the work, unlike ``time_budget_s``.
 
     Returns
     -------
@@ -270,7 +288,7 @@ def rpi_switched(
                     return done("unbounded", f"mode {s}: C ∩ P is unbounded", it, failed_mode=s)
             return done("converged", f"hand-over safe sets after {it} rounds "
                                      f"({sum(len(p) for p in preds)} mode pairs)", it)
-        if time_budget_s is not None and time.perf_counter() - t0 > time_budget_s:
-            return done("cap_reached", f"time budget {time_budget_s} s reached at round {it}",
-                        it)
+        stop = _cap_reason(P, facet_cap, time_budget_s, t0)
+        if stop is not None:
+            return done("cap_reached", f"{stop} at round {it}", it)
     return done("cap_reached", f"round cap {max_iter} reached", max_iter)

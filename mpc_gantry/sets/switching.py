@@ -36,7 +36,8 @@ from .problems import AxisProblem, tracking_gain
 
 __all__ = [
     "R_SCALES",
-    "SEGMENT_TIME_BUDGET_S",
+    "SEGMENT_FACET_CAP",
+    "SEGMENT_ROUND_CAP",
     "SegmentSets",
     "check_crossing",
     "handover_target",
@@ -50,11 +51,15 @@ __all__ = [
 #: Scalings of the LQR input weight tried for the per-segment witnesses (softer first: a stiff
 #: gain on one model overshoots the input limit on its neighbours' sets).
 R_SCALES = (100.0, 1000.0, 10.0, 1.0)
-#: Wall-time cap of the per-segment construction over all weightings [s]: the shipped cases
-#: take 2.5-9 s on a loaded 2-core machine, while a case that ends empty can grow facets for
-#: minutes first (measured: 192 s on the 7-segment circle with a 5 % parameter box); past the
-#: cap the sets count as not found (never as found).
-SEGMENT_TIME_BUDGET_S = 20.0
+#: Cap on the propagation rounds of one weighting's construction. Counted, not timed, so that
+#: an outcome near the cap is the same on every machine (docs/theory.md §7.2): the shipped cases
+#: converge in 4-5 rounds, the largest converging case measured took 10; past the cap the sets
+#: count as not found (never as found).
+SEGMENT_ROUND_CAP = 25
+#: Cap on the rows of any one segment's set during the construction: the shipped cases end
+#: with at most 42 rows per segment, the largest converging case measured with 142; a case that
+#: ends empty grows by 15-25 rows per round for minutes first (docs/theory.md §7.2).
+SEGMENT_FACET_CAP = 200
 
 Gain = tuple[np.ndarray, np.ndarray]
 
@@ -229,8 +234,9 @@ def segmented_sets(problem: AxisProblem, verify_set: bool = True, n_jobs: int = 
                    ) -> SegmentSets:
     """Build and (unless ``verify_set`` is False) independently verify per-segment sets.
 
-    Tries the witnesses of :data:`R_SCALES` in turn; the first construction that converges is
-    verified, and a failing verification is an error (never stored).
+    Tries the witnesses of :data:`R_SCALES` in turn; the first construction that converges within
+    :data:`SEGMENT_ROUND_CAP` rounds and :data:`SEGMENT_FACET_CAP` rows per segment is verified,
+    and a failing verification is an error (never stored). No wall time decides the outcome.
 
     Parameters
     ----------
@@ -255,14 +261,10 @@ def segmented_sets(problem: AxisProblem, verify_set: bool = True, n_jobs: int = 
     t0 = time.perf_counter()
     why = []
     for scale in R_SCALES:
-        left = SEGMENT_TIME_BUDGET_S - (time.perf_counter() - t0)
-        if left <= 0.0:
-            why.append(f"time budget {SEGMENT_TIME_BUDGET_S:g} s spent")
-            break
         gains = segment_gains(problem, scale)
         res = rpi_switched(problem.systems, S, C, [g[0] for g in gains], [g[1] for g in gains],
                            graph, map_fn=None if n_jobs == 1 else segment_map(n_jobs),
-                           time_budget_s=left)
+                           max_iter=SEGMENT_ROUND_CAP, facet_cap=SEGMENT_FACET_CAP)
         if not res.converged:
             why.append(f"R x {scale:g}: {res.message}")
             continue
@@ -318,7 +320,8 @@ def rebuild_segments(problem: AxisProblem, sets: list[tuple[np.ndarray, np.ndarr
     graph = chain_successors(len(problem.systems))
     res = rpi_switched(problem.systems, [Polytope(A, b) for A, b in problem.segment_S],
                        Polytope(problem.C_A, problem.C_b), [g[0] for g in gains],
-                       [g[1] for g in gains], graph, fixed=fixed)
+                       [g[1] for g in gains], graph, fixed=fixed, max_iter=SEGMENT_ROUND_CAP,
+                       facet_cap=SEGMENT_FACET_CAP)
     if not res.converged:
         raise NotCertifiableError(f"segments {stale} rebuilt alone: {res.message}")
     new = tuple(st if st is not None else (np.array(res.P[i].A), np.array(res.P[i].b))

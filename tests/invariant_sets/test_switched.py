@@ -89,3 +89,30 @@ def test_a_hand_over_into_a_shrunk_neighbour_fails_the_check(switched):
     h = verify_handover_witness(P0.A, P0.b, P1.A, 0.5 * P1.b, sys, (K, np.zeros((1, 0))))
     assert not h.passed and h.worst_margin < 0.0
     assert "leaves the target set" in h.message
+
+
+def test_a_facet_cap_below_the_converged_row_count_stops_the_construction_without_a_claim(
+        switched):
+    modes, res = switched
+    most = max(max(f) for f in res.facets)
+    capped = rpi_switched([m[0] for m in modes], [m[1] for m in modes], None,
+                          [m[2] for m in modes], [np.zeros((1, 0))] * 3, chain_successors(3),
+                          facet_cap=most - 1)
+    assert capped.status == "cap_reached" and not capped.converged
+    assert "facet cap" in capped.message
+    # a cap the construction stays under changes nothing, array for array
+    same = rpi_switched([m[0] for m in modes], [m[1] for m in modes], None,
+                        [m[2] for m in modes], [np.zeros((1, 0))] * 3, chain_successors(3),
+                        facet_cap=most)
+    assert same.converged
+    assert all(np.array_equal(p.A, q.A) and np.array_equal(p.b, q.b)
+               for p, q in zip(same.P, res.P, strict=True))
+
+
+def test_a_round_cap_below_the_converged_round_count_stops_the_construction_without_a_claim(
+        switched):
+    modes, res = switched
+    capped = rpi_switched([m[0] for m in modes], [m[1] for m in modes], None,
+                          [m[2] for m in modes], [np.zeros((1, 0))] * 3, chain_successors(3),
+                          max_iter=res.iterations - 1)
+    assert capped.status == "cap_reached" and not capped.converged
