@@ -45,7 +45,7 @@ _EXPORTS: dict[str, str] = {
     # sets
     "SetPair": "mpc_gantry.sets.compute",
     "compute_pair": "mpc_gantry.sets.compute",
-    "get_pair": "mpc_gantry.sets.cache",
+    "get_pair": "mpc_gantry.sets.machine_cache",
     "save_pair": "mpc_gantry.sets.cache",
     "load_pair": "mpc_gantry.sets.cache",
     # control
@@ -115,8 +115,9 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from mpc_gantry.motion.paths import Arc, Line, ToolPath
     from mpc_gantry.motion.reference import Trajectory, time_parameterise
     from mpc_gantry.reports.certification import write_report
-    from mpc_gantry.sets.cache import get_pair, load_pair, save_pair
+    from mpc_gantry.sets.cache import load_pair, save_pair
     from mpc_gantry.sets.compute import SetPair, compute_pair
+    from mpc_gantry.sets.machine_cache import get_pair
     from mpc_gantry.workflows.campaign import CampaignSettings, run_campaign
     from mpc_gantry.workflows.certification import Certification, certify, smallest_tolerance
     from mpc_gantry.workflows.margin import robustness_margin

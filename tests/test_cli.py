@@ -56,6 +56,25 @@ def test_unknown_scenario_lists_the_shipped_ones(capsys):
     assert "yuan2019_circle" in line
 
 
+def test_a_machine_bank_range_outside_the_travel_is_exit_2_naming_the_range(capsys):
+    assert main(["sets", "build", "--machine", "yuan2019_laser", "--range", "0.6", "0.8"]) == 2
+    line = _one_error_line(capsys)
+    assert "--range" in line and "[-0.7, 0.7] m" in line
+
+
+def test_sets_build_takes_either_a_scenario_or_a_machine_not_both(tmp_path, capsys):
+    assert main(["sets", "build", "yuan2019_circle", "--machine", "yuan2019_laser"]) == 2
+    assert "--machine" in _one_error_line(capsys)
+    assert main(["sets", "build", "--out", str(tmp_path / "b")]) == 2
+    assert "--machine NAME" in _one_error_line(capsys)
+    assert not (tmp_path / "b").exists()
+
+
+def test_an_unknown_machine_bank_lists_the_shipped_ones(capsys):
+    assert main(["sets", "build", "--machine", "no_such_bank"]) == 2
+    assert "yuan2019_laser" in _one_error_line(capsys)
+
+
 def test_sets_build_then_verify_then_corrupted_bank(tmp_path, capsys):
     bank = tmp_path / "bank"
     assert main(["--quiet", "sets", "build", str(CIRCLE7), "--out", str(bank)]) == 0

@@ -8,12 +8,19 @@ from typing import Any
 
 from mpc_gantry.cli.exit_codes import EXIT_FAIL, EXIT_OK
 from mpc_gantry.cli.progress import Progress
-from mpc_gantry.errors import CacheError
+from mpc_gantry.errors import CacheError, InputError
 
 __all__ = ["register"]
 
 
 def _cmd_sets_build(args: argparse.Namespace) -> int:
+    if args.machine is not None:
+        return _build_machine_bank(args)
+    if args.scenario is None or args.out is None:
+        raise InputError("sets build", args.scenario,
+                         "a scenario with --out DIR, or --machine NAME [--range LO HI]")
+    if args.range is not None:
+        raise InputError("--range", args.range, "only with --machine")
     # the API is imported when the subcommand runs, so that ``mpc-gantry --help`` stays fast
     from mpc_gantry.sets import compute_pair, save_pair
     from mpc_gantry.workflows.runs import load_scenario_machine
@@ -33,6 +40,28 @@ def _cmd_sets_build(args: argparse.Namespace) -> int:
     print(f"certified |e_x| <= {b.ex * 1e3:.4g} mm, |e_y| <= {b.ey * 1e3:.4g} mm, "
           f"contour <= {b.euclidean * 1e3:.4g} mm (Euclidean), {b.lemma1 * 1e3:.4g} mm (Lemma 1)")
     return EXIT_OK
+
+
+def _build_machine_bank(args: argparse.Namespace) -> int:
+    from mpc_gantry.workflows.bank import build_machine_bank
+
+    if args.scenario is not None or args.out is not None:
+        raise InputError("--machine", args.machine, "without a scenario and without --out (a "
+                         "machine bank is stored in the cache, --cache DIR)")
+    lo, hi = (None, None) if args.range is None else args.range
+    prog = Progress(args.quiet)
+    res = build_machine_bank(args.machine, lo, hi, n_jobs=args.jobs, cache_dir=args.cache,
+                             progress=prog)
+    prog.done()
+    b = res["bounds"]
+    print(f"bank {res['bank']}: segments {res['run'][0]}..{res['run'][1] - 1} "
+          f"({res['segments']} segments, {res['ordered_pairs']} ordered hand-overs), "
+          f"verified={res['verified']}, {res['wall_time_s']:.1f} s, wrote {res['directory']}")
+    per = [s["euclidean_m"] for s in res["per_segment"]]
+    print(f"certified contour over the run <= {b['euclidean_m'] * 1e3:.4g} mm (Euclidean), "
+          f"{b['lemma1_m'] * 1e3:.4g} mm (Lemma 1); per segment "
+          f"{min(per) * 1e3:.4g}-{max(per) * 1e3:.4g} mm (Euclidean)")
+    return EXIT_OK if res["verified"] else EXIT_FAIL
 
 
 def _cmd_sets_verify(args: argparse.Namespace) -> int:
@@ -90,7 +119,8 @@ def _verify_handovers(bank: Any, sw: dict[str, Any]) -> bool:
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Add ``sets build SCENARIO --out DIR`` and ``sets verify DIR``.
+    """Add ``sets build SCENARIO --out DIR``, ``sets build --machine NAME [--range LO HI]`` and
+    ``sets verify DIR``.
 
     Parameters
     ----------
@@ -99,9 +129,19 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     """
     sets = subparsers.add_parser("sets", help="build or verify an invariant-set bank")
     ss = sets.add_subparsers(dest="sets_cmd", required=True)
-    b = ss.add_parser("build", help="compute, verify and store the set bank of a scenario")
-    b.add_argument("scenario", help="scenario name (scenarios/NAME.toml) or path to a .toml")
-    b.add_argument("--out", required=True, help="bank directory to write")
+    b = ss.add_parser("build", help="compute, verify and store the set bank of a scenario, or "
+                      "a machine bank's segments (--machine)")
+    b.add_argument("scenario", nargs="?", default=None,
+                   help="scenario name (scenarios/NAME.toml) or path to a .toml")
+    b.add_argument("--out", default=None, help="bank directory to write (with a scenario)")
+    b.add_argument("--machine", default=None, metavar="NAME",
+                   help="build the machine bank scenarios/banks/NAME.toml (or a .toml path) "
+                        "into the cache instead of a scenario's bank")
+    b.add_argument("--range", type=float, nargs=2, default=None, metavar=("LO", "HI"),
+                   help="with --machine: the head range [m] whose segments to build "
+                        "(default: the whole travel)")
+    b.add_argument("--cache", default=None,
+                   help="with --machine: cache root (default $MPC_GANTRY_CACHE)")
     b.add_argument("--jobs", type=int, default=1,
                    help="worker processes over the segments of per-segment sets (default 1)")
     b.set_defaults(func=_cmd_sets_build)

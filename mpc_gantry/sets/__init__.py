@@ -17,8 +17,16 @@ Four modules, in the order a set pair is made:
 The names below are the ones the other layers use; the modules hold the rest.
 """
 
-from .cache import PRODUCER, REBUILD_COMMAND, default_cache_dir, get_pair, load_pair, save_pair
+from .cache import (
+    PRODUCER,
+    REBUILD_COMMAND,
+    default_cache_dir,
+    get_scenario_pair,
+    load_pair,
+    save_pair,
+)
 from .compute import AxisSet, Consistency, SetPair, compute_axis, compute_pair
+from .machine_cache import get_pair
 from .problems import AxisProblem, design_key
 
 __all__ = [
@@ -33,6 +41,7 @@ __all__ = [
     "default_cache_dir",
     "design_key",
     "get_pair",
+    "get_scenario_pair",
     "load_pair",
     "save_pair",
 ]

@@ -61,7 +61,7 @@ __all__ = [
     "PRODUCER",
     "REBUILD_COMMAND",
     "default_cache_dir",
-    "get_pair",
+    "get_scenario_pair",
     "load_pair",
     "repair_pair",
     "save_pair",
@@ -454,14 +454,16 @@ def default_cache_dir() -> Path:
     return Path(root) if root else Path.home() / ".cache" / "mpc-gantry" / "sets"
 
 
-def get_pair(
+def get_scenario_pair(
     scenario: SetScenario,
     machine: Machine,
     cache_dir: str | Path | None = None,
     progress: Callable[[str], object] | None = None,
     rebuild: bool = False,
 ) -> tuple[SetPair, str]:
-    """The verified set pair of a scenario, from the cache when nothing changed.
+    """The verified set pair of a scenario's own bank, from the cache when nothing changed
+    (:func:`~mpc_gantry.sets.machine_cache.get_pair` also serves scenarios that use a machine
+    bank).
 
     Parameters
     ----------

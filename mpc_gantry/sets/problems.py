@@ -36,7 +36,7 @@ import numpy as np
 from invariant_sets import LinearSystem, lqr_gain
 from invariant_sets.delay import delayed_witness, pending_rows, with_input_delay
 from mpc_gantry import __version__
-from mpc_gantry.errors import NotCertifiableError
+from mpc_gantry.errors import InputError, NotCertifiableError
 from mpc_gantry.machine.parameters import ControlParams, Machine
 from mpc_gantry.models.budget import Allocation
 from mpc_gantry.models.disturbance import (
@@ -581,6 +581,7 @@ def beam_problem(
     w_contract: float,
     w_box: tuple[float, float],
     e_meas: float,
+    previous: str = "all",
 ) -> AxisProblem:
     """The beam-axes set problem, one model per segment sharing one set.
 
@@ -603,12 +604,22 @@ def beam_problem(
         budget's totals (:mod:`mpc_gantry.models.force_budget`).
     e_meas : float
         Bound on the error of one encoder reading, ``q/2 + n_bar`` [m].
+    previous : str
+        Which models each segment's W takes as the model of the step before: ``"all"`` (every
+        segment's: sound for any head motion) or ``"neighbours"`` (the segment's own and its two
+        neighbours': sound when one step moves the head by less than a segment, which a bank
+        with per-segment sets checks, :func:`~mpc_gantry.sets.switching.check_crossing`; a
+        machine-wide bank of many segments needs it, docs/theory.md §7.3).
 
     Raises
     ------
+    InputError
+        For ``previous`` not one of the two.
     NotCertifiableError
         When the unknown beam disturbance alone breaks the contract.
     """
+    if previous not in ("all", "neighbours"):
+        raise InputError("previous", previous, "'all' or 'neighbours'")
     w = np.array(w_box, dtype=float)
     # y_N = (y1 + y2)/2 is known to e_meas; theta = asin((y2 - y1)/2L) to e_meas / L [urad].
     # Velocities are rebuilt from two readings by the model of the last step, which after a
@@ -616,9 +627,11 @@ def beam_problem(
     e_pos = np.array([e_meas / UM, e_meas / cp.L / UM])
     residuals = []
     w_marg = 0.0
-    for mdl in bank.beams:
-        res = measured_residual_set(mdl, w, e_pos, previous=tuple(bank.beams))
-        w_marg = max(w_marg, _theta_ddot_w_margin(mdl, bank.beams, w, e_pos, cp.d))
+    for s, mdl in enumerate(bank.beams):
+        prev = (tuple(bank.beams) if previous == "all"
+                else tuple(bank.beams[max(s - 1, 0):s + 2]))
+        res = measured_residual_set(mdl, w, e_pos, previous=prev)
+        w_marg = max(w_marg, _theta_ddot_w_margin(mdl, prev, w, e_pos, cp.d))
         residuals.append(res)
     lim = w_contract - w_marg
     if lim <= 0:
@@ -657,6 +670,7 @@ def beam_problem(
             "v_max": v_max,
             "theta_ddot_limit_m_s2": lim,
             "theta_ddot_w_margin_m_s2": w_marg,
+            "previous_models": previous,
         },
     )
 
@@ -737,12 +751,12 @@ def head_problem_for(
 
 def beam_problem_for(
     scenario: SetScenario, sm: ScenarioModels, alloc: Allocation, f_bar: float,
-    budget: ForceBudget, e_meas: float, delay: int = 0,
+    budget: ForceBudget, e_meas: float, delay: int = 0, previous: str = "all",
 ) -> AxisProblem:
     """:func:`beam_problem` with the scenario's beam-axis limits, contract and budget; with
     ``delay`` 1 the pending inputs and the head force (fixed by the head's pending input one
-    sample ahead) are states."""
+    sample ahead) are states; ``previous`` as in :func:`beam_problem`."""
     st = scenario.sets
     pb = beam_problem(sm.cp, sm.bank, alloc, scenario.feed.v_max[1], scenario.feed.a_max[1],
-                      f_bar, st.w_contract, budget.beam_box, e_meas)
+                      f_bar, st.w_contract, budget.beam_box, e_meas, previous)
     return delayed_problem(pb, delayed_known=(1,)) if delay else pb

@@ -20,10 +20,12 @@ from mpc_gantry.machine.plant import PlantOptions
 from mpc_gantry.motion.corners import CORNER_ANGLE
 from mpc_gantry.motion.dxf import DEFAULT_LEAD_IN
 from mpc_gantry.motion.part_files import head_range, part_kind, read_part
+from mpc_gantry.sets.machine_bank import BankDesign, BankFeed, BankTolerance
 from mpc_gantry.validation import check_int, check_number
 
 __all__ = [
     "ALGORITHMS",
+    "BANK_DIR",
     "PATH_KINDS",
     "SCENARIO_DIR",
     "FeedSpec",
@@ -33,7 +35,9 @@ __all__ = [
     "Scenario",
     "SetSpec",
     "ToleranceSpec",
+    "load_bank_design",
     "load_scenario",
+    "resolve_bank_path",
     "resolve_scenario_path",
 ]
 
@@ -257,6 +261,9 @@ class Scenario:
     uncertainty : dict
         Entries that override the machine's ``[uncertainty]`` table (validated when applied to
         the machine: :meth:`mpc_gantry.machine.parameters.Machine.with_uncertainty_overrides`).
+    set_bank : BankDesign or None
+        The machine bank the scenario takes its sets from (``[sets] bank = "NAME"``,
+        ``scenarios/banks/NAME.toml``; docs/theory.md §7.3); None: its own bank.
     """
 
     name: str
@@ -272,11 +279,16 @@ class Scenario:
     source_file: str = ""
     paper_result: dict = field(default_factory=dict)
     uncertainty: dict = field(default_factory=dict)
+    set_bank: BankDesign | None = None
 
     def to_dict(self) -> dict:
         """Plain-data form (for hashing and reports)."""
         d = asdict(self)
         d.pop("source_file")
+        if d["set_bank"] is None:
+            d.pop("set_bank")  # the hash of a scenario with its own bank is unchanged
+        else:
+            d["set_bank"].pop("source")
         return d
 
     def hash(self, *parts: Any) -> str:
@@ -546,6 +558,9 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         algorithm=st.string("algorithm", d0.algorithm, choices=ALGORITHMS),
         grow_iterations=st.integer("grow_iterations", d0.grow_iterations, lo=0, hi=100),
     )
+    set_bank = None
+    if "bank" in st.data:
+        set_bank = load_bank_design(st.string("bank"))
     st.done()
 
     mp = top.table("mpc", {})
@@ -600,4 +615,105 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         source_file=src,
         paper_result=dict(paper),
         uncertainty=dict(unc),
+        set_bank=set_bank,
     )
+
+
+# ---- machine bank designs (docs/design-decisions.md §11) ------------------------------
+
+
+#: Where shipped bank designs live.
+BANK_DIR = SCENARIO_DIR / "banks"
+
+
+def resolve_bank_path(name_or_path: str | Path) -> Path:
+    """A bank design by file path or by bare name in ``scenarios/banks/``.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        A ``.toml`` file, or the name of a shipped bank (by convention the machine's name).
+
+    Raises
+    ------
+    InputError
+        Neither; the message lists the shipped banks.
+    """
+    p = Path(name_or_path)
+    if p.suffix == ".toml" and p.exists():
+        return p
+    cand = BANK_DIR / f"{name_or_path}.toml"
+    if cand.exists():
+        return cand
+    known = sorted(x.stem for x in BANK_DIR.glob("*.toml"))
+    raise InputError("bank", str(name_or_path), f"a .toml file or one of: {', '.join(known)}")
+
+
+def load_bank_design(name_or_path: str | Path) -> BankDesign:
+    """Load and validate a bank design.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        A path to a ``.toml`` file or the name of a shipped bank design.
+
+    Returns
+    -------
+    BankDesign
+
+    Raises
+    ------
+    InputError
+        On any missing, unknown or out-of-range field (naming it, its value and what is allowed).
+    """
+    path = resolve_bank_path(name_or_path)
+    src = str(path)
+    try:
+        raw = tomllib.loads(path.read_text("utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError("file", src, f"valid TOML ({exc})", src) from None
+    top = _Reader(raw, "", src)
+    bk = top.table("bank")
+    name = bk.string("name")
+    machine = bk.string("machine")
+    bk.string("description", "")
+    Ts = bk.number("Ts", lo=1e-5, hi=0.1, unit="s")
+    lo = bk.number("lo", lo=-10, hi=10, unit="m")
+    hi = bk.number("hi", lo=-10, hi=10, unit="m")
+    pitch = bk.number("pitch", lo=0.0, hi=20.0, lo_open=True, unit="m")
+    if hi <= lo:
+        raise InputError("bank.hi", hi, f"greater than bank.lo = {lo}", src)
+    count = (hi - lo) / pitch
+    if abs(count - round(count)) > 1e-9 * max(1.0, count) or not 1 <= round(count) <= 1000:
+        raise InputError("bank.pitch", pitch, f"a width that divides hi - lo = {hi - lo:g} m "
+                         "into 1 to 1000 segments", src)
+    fd = bk.table("feed")
+    feed = BankFeed(v_max=fd.pair("v_max", lo=0.0, unit="m/s"),
+                    a_max=fd.pair("a_max", lo=0.0, unit="m/s^2"))
+    fd.done()
+    tl = bk.table("tolerance")
+    tol = BankTolerance(eps_c=tl.number("eps_c", lo=0.0, hi=0.1, lo_open=True, unit="m"),
+                        eps_x=tl.number("eps_x", lo=0.0, hi=0.1, lo_open=True, unit="m"),
+                        eps_y=tl.number("eps_y", lo=0.0, hi=0.1, lo_open=True, unit="m"))
+    tl.done()
+    if tol.eps_x + tol.eps_y > tol.eps_c * (1 + 1e-12):
+        raise InputError("bank.tolerance.eps_x + bank.tolerance.eps_y", tol.eps_x + tol.eps_y,
+                         f"at most eps_c = {tol.eps_c} m (Lemma 1)", src)
+    design = BankDesign(
+        name=name, machine=machine, Ts=Ts, feed=feed, tolerance=tol,
+        theta_level=bk.number("theta_level", lo=0.0, hi=0.1, lo_open=True, unit="rad"),
+        w_contract=bk.number("w_contract", lo=0.0, hi=1e3, lo_open=True, unit="m/s^2"),
+        safety_factor=bk.number("safety_factor", 1.0, lo=1.0, hi=100.0),
+        lo=lo, hi=hi, pitch=pitch, source=src,
+        uncertainty=_uncertainty(top, src))
+    bk.done()
+    top.done()
+    return design
+
+
+def _uncertainty(top: _Reader, src: str) -> dict[str, Any]:
+    unc = top.get("uncertainty", {})
+    if not isinstance(unc, dict):
+        raise InputError("uncertainty", unc, "a table overriding entries of the machine's "
+                         "[uncertainty]", src)
+    return dict(unc)

@@ -1,0 +1,198 @@
+"""A set bank per machine (issue 12 step 2, docs/theory.md §7.3, docs/design-decisions.md §11).
+
+One run of four 20 mm segments (33..36 of 70) of the laser cutter's bank
+``scenarios/banks/yuan2019_laser.toml`` is built once per module into a temporary cache; the
+full-travel bank belongs to ``benchmarks/bench_machine_bank.py``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from invariant_sets import read_bank
+from mpc_gantry.cli.main import main
+from mpc_gantry.errors import InputError
+from mpc_gantry.sets import get_pair
+from mpc_gantry.sets.machine_bank import segments_for
+from mpc_gantry.sets.machine_cache import bank_machine, build_run, machine_pair, run_dir
+from mpc_gantry.workflows.bank import build_machine_bank
+from mpc_gantry.workflows.certification import certify
+from mpc_gantry.workflows.runs import load_scenario_machine
+from mpc_gantry.workflows.scenario import load_bank_design, load_scenario
+
+SMALL = Path(__file__).parent / "data" / "yuan2019_bank_small.toml"
+RANGE = (-0.03, 0.03)  # segments 33..36 of the bank's 70
+RUN = (33, 37)
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    cache = tmp_path_factory.mktemp("cache")
+    res = build_machine_bank("yuan2019_laser", *RANGE, cache_dir=cache)
+    return cache, res
+
+
+def _arrays(directory: Path) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    bank = read_bank(directory)
+    return {c.metadata["caller"]["machine_segment"]: (c.arrays["A"], c.arrays["b"])
+            for c in bank.certificates if c.metadata["caller"]["axis"] == "y"}
+
+
+def test_a_head_range_maps_to_the_segments_of_the_fixed_machine_grid_that_cover_it():
+    d = load_bank_design("yuan2019_laser")
+    assert d.count == 70
+    assert segments_for(d, *RANGE) == RUN
+    assert segments_for(d, -0.02, 0.02) == (34, 36)  # on the edges: no extra segment
+    with pytest.raises(InputError, match="inside bank yuan2019_laser's travel"):
+        segments_for(d, -0.71, 0.0)
+
+
+def test_a_run_of_the_machine_bank_passes_the_independent_verifier_from_its_files(built, capsys):
+    cache, res = built
+    assert res["verified"] and res["run"] == list(RUN) and res["segments"] == 4
+    assert res["ordered_pairs"] == 6
+    d = Path(res["directory"])
+    # every file and every listed hand-over re-checked from the files alone (theory §7.2)
+    assert main(["sets", "verify", str(d)]) == 0
+    out = capsys.readouterr().out
+    assert out.count("hand-over") == 6 and "FAIL" not in out
+    # each segment file is named by its machine-grid index and carries its own key
+    names = sorted(p.name for p in d.glob("beam_seg*"))
+    assert [n.split(".")[0] for n in names] == [f"beam_seg{s:03d}" for s in range(*RUN)]
+    keys = {c.metadata["caller"]["segment_key"] for c in read_bank(d).certificates
+            if c.metadata["caller"]["axis"] == "y"}
+    assert len(keys) == 4
+
+
+def test_a_scenario_inside_the_bank_uses_its_segments_and_certifies_a_bound_for_those(built):
+    cache, res = built
+    sc = load_scenario(SMALL)
+    m = load_scenario_machine(sc)
+    pair, origin = get_pair(sc, m, cache)
+    assert origin == f"machine bank yuan2019_laser run {RUN}"
+    assert pair.beam.segments is not None and len(pair.beam.segments) == 2
+    assert (pair.grid.lo, pair.grid.hi) == pytest.approx((-0.02, 0.02), abs=1e-12)
+    assert pair.beam.verification["machine_segments_used"] == [34, 36]
+    assert pair.consistency.ok
+    # the bound is the used segments' own, not the run's: never looser than the run's
+    assert pair.bounds.euclidean <= res["bounds"]["euclidean_m"] + 1e-15
+    assert pair.bounds.euclidean <= sc.tolerance.eps_c
+    # the same arrays as stored for segments 34 and 35
+    stored = _arrays(Path(res["directory"]))
+    for k, s in enumerate((34, 35)):
+        assert np.array_equal(pair.beam.segments[k][0], stored[s][0])
+        assert np.array_equal(pair.beam.segments[k][1], stored[s][1])
+
+
+def test_a_scenario_inside_the_bank_passes_certification_in_closed_loop_on_the_bank_sets(built):
+    cache, _ = built
+    c = certify(load_scenario(SMALL), cache_dir=cache, compare=False)
+    assert c.verdict == "PASS", c.reasons
+    assert c.origin == f"machine bank yuan2019_laser run {RUN}"
+    assert c.bound <= c.scenario.tolerance.eps_c
+    assert len(c.pair.beam.segments) == 2
+
+
+@pytest.mark.parametrize(("change", "field"), [
+    (lambda sc: dataclasses.replace(sc, sets=dataclasses.replace(sc.sets, theta_level=4e-5)),
+     "sets.theta_level"),
+    (lambda sc: dataclasses.replace(sc, feed=dataclasses.replace(sc.feed, v_max=(0.6, 0.5))),
+     "feed.v_max[x]"),
+    (lambda sc: dataclasses.replace(sc, tolerance=dataclasses.replace(sc.tolerance,
+                                                                      eps_y=0.4e-3)),
+     "tolerance.eps_y"),
+    (lambda sc: dataclasses.replace(sc, Ts=2e-3), "scenario.Ts"),
+    (lambda sc: dataclasses.replace(sc, sets=dataclasses.replace(sc.sets, seg_hi=0.75)),
+     "sets.segments"),
+])
+def test_a_scenario_whose_design_differs_from_the_bank_is_refused_naming_the_field(
+        built, change, field):
+    cache, _ = built
+    sc = change(load_scenario(SMALL))
+    with pytest.raises(InputError) as exc:
+        get_pair(sc, load_scenario_machine(sc), cache)
+    assert exc.value.field == field
+
+
+def test_a_scenario_declaring_another_uncertainty_is_refused_naming_the_entry(built):
+    cache, _ = built
+    sc = load_scenario(SMALL)
+    unc = dict(sc.uncertainty)
+    unc["delay"] = {"samples": 1, "source": "test: one sample of delay"}
+    sc = dataclasses.replace(sc, uncertainty=unc)
+    with pytest.raises(InputError) as exc:
+        get_pair(sc, load_scenario_machine(sc), cache)
+    assert exc.value.field == "uncertainty.delay_samples"
+    # another provenance text alone is no difference
+    unc["delay"] = {"samples": 0, "source": "test: measured, none"}
+    sc = dataclasses.replace(sc, uncertainty=unc)
+    assert get_pair(sc, load_scenario_machine(sc), cache)[0].consistency.ok
+
+
+def test_a_stale_segment_of_a_machine_bank_is_rebuilt_alone_and_the_others_kept_bit_for_bit(
+        built, tmp_path):
+    cache, res = built
+    design = load_bank_design("yuan2019_laser")
+    bm = bank_machine(design)
+    src = Path(res["directory"])
+    # a copy of the run in a cache of its own, so that the other tests keep the original
+    d = run_dir(design, bm, RUN, tmp_path)
+    d.parent.mkdir(parents=True)
+    shutil.copytree(src, d)
+    before = _arrays(d)
+    # segment 35's file now carries another key (as after a change of the run's construction),
+    # hashed again so that only the key tells it apart
+    f = d / "beam_seg035.npz"
+    with np.load(f, allow_pickle=False) as z:
+        data = {k: z[k] for k in z.files}
+    meta = json.loads(str(data["metadata"]))
+    meta["caller"]["segment_key"] = "0" * 64
+    data["metadata"] = np.array(json.dumps(meta, sort_keys=True))
+    with open(f, "wb") as fh:
+        np.savez(fh, **data)
+    manifest = json.loads((d / "manifest.json").read_text())
+    for e in manifest["sets"]:
+        if e["file"] == f.name:
+            e["sha256"] = hashlib.sha256(f.read_bytes()).hexdigest()
+    (d / "manifest.json").write_text(json.dumps(manifest))
+    sc = load_scenario(SMALL)
+    pair, origin = machine_pair(sc, load_scenario_machine(sc), design, tmp_path)
+    assert "segments [35] rebuilt alone" in origin
+    # the kept segment the scenario uses is the stored array, bit for bit
+    assert pair.beam.verification["rebuilt_segments"] == [2]  # 35, third of the run 33..36
+    assert np.array_equal(pair.beam.segments[0][0], before[34][0])
+    assert np.array_equal(pair.beam.segments[0][1], before[34][1])
+    # the run is written back whole; writing normalises the unit rows again (at most 1 ulp)
+    after = _arrays(d)
+    for s in (33, 34, 36):
+        assert np.allclose(before[s][0], after[s][0], rtol=0.0, atol=1e-15)
+        assert np.allclose(before[s][1], after[s][1], rtol=1e-15, atol=0.0)
+    # the rebuilt run verifies again from its files
+    assert main(["sets", "verify", str(d)]) == 0
+
+
+def test_a_run_does_not_depend_on_the_number_of_workers():
+    design = load_bank_design("yuan2019_laser")
+    bm = bank_machine(design)
+    one = build_run(design, bm, (34, 36), n_jobs=1)
+    two = build_run(design, bm, (34, 36), n_jobs=2)
+    assert one.beam.segments is not None and two.beam.segments is not None
+    for (A1, b1), (A2, b2) in zip(one.beam.segments, two.beam.segments, strict=True):
+        assert np.array_equal(A1, A2) and np.array_equal(b1, b2)
+    assert one.bounds == two.bounds
+
+
+def test_a_bank_design_whose_pitch_does_not_divide_the_travel_is_refused(tmp_path):
+    src = Path(load_bank_design("yuan2019_laser").source).read_text("utf-8")
+    bad = tmp_path / "bad.toml"
+    bad.write_text(src.replace("pitch = 0.02 ", "pitch = 0.03 "), "utf-8")
+    with pytest.raises(InputError) as exc:
+        load_bank_design(bad)
+    assert exc.value.field == "bank.pitch"
