@@ -1,6 +1,6 @@
 """A set bank per machine (issue 12 step 2, docs/theory.md §7.3, docs/design-decisions.md §11).
 
-One run of four 20 mm segments (33..36 of 70) of the laser cutter's bank
+One run of four 70 mm segments (8..11 of 20) of the laser cutter's bank
 ``scenarios/banks/yuan2019_laser.toml`` is built once per module into a temporary cache; the
 full-travel bank belongs to ``benchmarks/bench_machine_bank.py``.
 """
@@ -28,8 +28,8 @@ from mpc_gantry.workflows.runs import load_scenario_machine
 from mpc_gantry.workflows.scenario import load_bank_design, load_scenario
 
 SMALL = Path(__file__).parent / "data" / "yuan2019_bank_small.toml"
-RANGE = (-0.03, 0.03)  # segments 33..36 of the bank's 70
-RUN = (33, 37)
+RANGE = (-0.10, 0.10)  # segments 8..11 of the bank's 20
+RUN = (8, 12)
 
 
 @pytest.fixture(scope="module")
@@ -47,9 +47,10 @@ def _arrays(directory: Path) -> dict[int, tuple[np.ndarray, np.ndarray]]:
 
 def test_a_head_range_maps_to_the_segments_of_the_fixed_machine_grid_that_cover_it():
     d = load_bank_design("yuan2019_laser")
-    assert d.count == 70
+    assert d.count == 20
     assert segments_for(d, *RANGE) == RUN
-    assert segments_for(d, -0.02, 0.02) == (34, 36)  # on the edges: no extra segment
+    assert segments_for(d, -0.02, 0.02) == (9, 11)
+    assert segments_for(d, -0.07, 0.07) == (9, 11)  # on the edges: no extra segment
     with pytest.raises(InputError, match="inside bank yuan2019_laser's travel"):
         segments_for(d, -0.71, 0.0)
 
@@ -78,15 +79,16 @@ def test_a_scenario_inside_the_bank_uses_its_segments_and_certifies_a_bound_for_
     pair, origin = get_pair(sc, m, cache)
     assert origin == f"machine bank yuan2019_laser run {RUN}"
     assert pair.beam.segments is not None and len(pair.beam.segments) == 2
-    assert (pair.grid.lo, pair.grid.hi) == pytest.approx((-0.02, 0.02), abs=1e-12)
-    assert pair.beam.verification["machine_segments_used"] == [34, 36]
+    # the used segments, not the scenario's own range: whole 70 mm segments of the machine grid
+    assert (pair.grid.lo, pair.grid.hi) == pytest.approx((-0.07, 0.07), abs=1e-12)
+    assert pair.beam.verification["machine_segments_used"] == [9, 11]
     assert pair.consistency.ok
     # the bound is the used segments' own, not the run's: never looser than the run's
     assert pair.bounds.euclidean <= res["bounds"]["euclidean_m"] + 1e-15
     assert pair.bounds.euclidean <= sc.tolerance.eps_c
-    # the same arrays as stored for segments 34 and 35
+    # the same arrays as stored for segments 9 and 10
     stored = _arrays(Path(res["directory"]))
-    for k, s in enumerate((34, 35)):
+    for k, s in enumerate((9, 10)):
         assert np.array_equal(pair.beam.segments[k][0], stored[s][0])
         assert np.array_equal(pair.beam.segments[k][1], stored[s][1])
 
@@ -147,9 +149,9 @@ def test_a_stale_segment_of_a_machine_bank_is_rebuilt_alone_and_the_others_kept_
     d.parent.mkdir(parents=True)
     shutil.copytree(src, d)
     before = _arrays(d)
-    # segment 35's file now carries another key (as after a change of the run's construction),
+    # segment 10's file now carries another key (as after a change of the run's construction),
     # hashed again so that only the key tells it apart
-    f = d / "beam_seg035.npz"
+    f = d / "beam_seg010.npz"
     with np.load(f, allow_pickle=False) as z:
         data = {k: z[k] for k in z.files}
     meta = json.loads(str(data["metadata"]))
@@ -164,14 +166,14 @@ def test_a_stale_segment_of_a_machine_bank_is_rebuilt_alone_and_the_others_kept_
     (d / "manifest.json").write_text(json.dumps(manifest))
     sc = load_scenario(SMALL)
     pair, origin = machine_pair(sc, load_scenario_machine(sc), design, tmp_path)
-    assert "segments [35] rebuilt alone" in origin
+    assert "segments [10] rebuilt alone" in origin
     # the kept segment the scenario uses is the stored array, bit for bit
-    assert pair.beam.verification["rebuilt_segments"] == [2]  # 35, third of the run 33..36
-    assert np.array_equal(pair.beam.segments[0][0], before[34][0])
-    assert np.array_equal(pair.beam.segments[0][1], before[34][1])
+    assert pair.beam.verification["rebuilt_segments"] == [2]  # 10, third of the run 8..11
+    assert np.array_equal(pair.beam.segments[0][0], before[9][0])
+    assert np.array_equal(pair.beam.segments[0][1], before[9][1])
     # the run is written back whole; writing normalises the unit rows again (at most 1 ulp)
     after = _arrays(d)
-    for s in (33, 34, 36):
+    for s in (8, 9, 11):
         assert np.allclose(before[s][0], after[s][0], rtol=0.0, atol=1e-15)
         assert np.allclose(before[s][1], after[s][1], rtol=1e-15, atol=0.0)
     # the rebuilt run verifies again from its files
@@ -181,8 +183,8 @@ def test_a_stale_segment_of_a_machine_bank_is_rebuilt_alone_and_the_others_kept_
 def test_a_run_does_not_depend_on_the_number_of_workers():
     design = load_bank_design("yuan2019_laser")
     bm = bank_machine(design)
-    one = build_run(design, bm, (34, 36), n_jobs=1)
-    two = build_run(design, bm, (34, 36), n_jobs=2)
+    one = build_run(design, bm, (9, 11), n_jobs=1)
+    two = build_run(design, bm, (9, 11), n_jobs=2)
     assert one.beam.segments is not None and two.beam.segments is not None
     for (A1, b1), (A2, b2) in zip(one.beam.segments, two.beam.segments, strict=True):
         assert np.array_equal(A1, A2) and np.array_equal(b1, b2)
@@ -192,7 +194,7 @@ def test_a_run_does_not_depend_on_the_number_of_workers():
 def test_a_bank_design_whose_pitch_does_not_divide_the_travel_is_refused(tmp_path):
     src = Path(load_bank_design("yuan2019_laser").source).read_text("utf-8")
     bad = tmp_path / "bad.toml"
-    bad.write_text(src.replace("pitch = 0.02 ", "pitch = 0.03 "), "utf-8")
+    bad.write_text(src.replace("pitch = 0.07 ", "pitch = 0.3 "), "utf-8")
     with pytest.raises(InputError) as exc:
         load_bank_design(bad)
     assert exc.value.field == "bank.pitch"

@@ -201,7 +201,7 @@ class _Design:
 
 class _DesignCache:
     """The last few banks' machine-wide problems: a scenario's load and a run's per-segment
-    bounds need the same ones (their budget alone is a fixed-point iteration over 70 models)."""
+    bounds need the same ones (their budget is a fixed-point iteration over every model)."""
 
     def __init__(self) -> None:
         self._d: dict[str, _Design] = {}
@@ -440,9 +440,9 @@ def machine_pair(scenario: Any, machine: Machine, design: BankDesign,
 
     The scenario must be compatible with the bank
     (:func:`~mpc_gantry.sets.machine_bank.check_compatible`; refused otherwise, never silently
-    used). A stored run covering the segments is used (the longest first; one with stale
-    segments gets them rebuilt alone); without one, the run of exactly those segments is built
-    and stored. The bounds are those of the used segments.
+    used). A stored run covering the segments is used (the longest; one with stale segments gets
+    them rebuilt alone, and is rebuilt whole if that fails); without one, the run of exactly
+    those segments is built and stored. The bounds are those of the used segments.
 
     Parameters
     ----------
@@ -493,10 +493,14 @@ def machine_pair(scenario: Any, machine: Machine, design: BankDesign,
                     f"machine bank {design.name} run {run} with segments {redone} rebuilt alone")
         except CacheError as exc:
             notes.append(str(exc))
+        # the stored run cannot be repaired segment by segment: it is rebuilt whole
+        pair = build_run(design, bm, run, n_jobs, progress)
+        save_run(pair, design, bm, run, d)
+        return (_slice_pair(pair, des, run, used),
+                f"machine bank {design.name} run {run} rebuilt ({'; '.join(notes)})")
     pair = build_run(design, bm, used, n_jobs, progress)
     save_run(pair, design, bm, used, run_dir(design, bm, used, cache_dir))
-    why = f" (stored runs refused: {'; '.join(notes)})" if notes else ""
-    return pair, f"machine bank {design.name} run {used} built{why}"
+    return pair, f"machine bank {design.name} run {used} built"
 
 
 def segment_bounds(pair: SetPair, design: BankDesign, machine: Machine, run: Run
