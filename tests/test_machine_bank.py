@@ -198,3 +198,14 @@ def test_a_bank_design_whose_pitch_does_not_divide_the_travel_is_refused(tmp_pat
     with pytest.raises(InputError) as exc:
         load_bank_design(bad)
     assert exc.value.field == "bank.pitch"
+
+
+def test_sets_build_machine_builds_the_run_of_the_range_and_a_scenario_inside_it_reuses_it(
+        tmp_path, capsys):
+    assert main(["--quiet", "sets", "build", "--machine", "yuan2019_laser", "--range", "-0.02",
+                 "0.02", "--cache", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "segments 9..10 (2 segments, 2 ordered hand-overs), verified=True" in out
+    sc = load_scenario(SMALL)
+    _, origin = get_pair(sc, load_scenario_machine(sc), tmp_path)
+    assert origin == "machine bank yuan2019_laser run (9, 11)"  # reused, not built again

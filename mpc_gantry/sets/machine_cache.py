@@ -381,6 +381,9 @@ def load_run(design: BankDesign, machine: Machine, run: Run, directory: str | Pa
     f_bar = float(meta["beam"]["info"]["f_bar_N"])
     hp = des.head_problem(alloc)
     head = _stored_axis(d, hp, meta["head"], certs)
+    # every W takes only the neighbours as the previous model: that needs the stored head set's
+    # speed to cross less than a segment per step, checked again rather than trusted
+    check_crossing(design.grid, head.extents["x_dot_m"] * MM_S, design.Ts, des.e_meas)
     part = run if used is None or repair else used
     if not (run[0] <= part[0] < part[1] <= run[1]):
         raise ValueError(f"used: got {part}; allowed: segments inside the run {run}")
