@@ -209,3 +209,13 @@ def test_sets_build_machine_builds_the_run_of_the_range_and_a_scenario_inside_it
     sc = load_scenario(SMALL)
     _, origin = get_pair(sc, load_scenario_machine(sc), tmp_path)
     assert origin == "machine bank yuan2019_laser run (9, 11)"  # reused, not built again
+
+
+def test_a_campaign_refuses_a_scenario_on_a_machine_bank_rather_than_reading_another_bank(
+        tmp_path):
+    from mpc_gantry.workflows.campaign import run_campaign
+
+    with pytest.raises(InputError) as exc:
+        run_campaign(load_scenario(SMALL), tmp_path / "campaign", cache_dir=tmp_path)
+    assert exc.value.field == "sets.bank"
+    assert not (tmp_path / "campaign").exists()

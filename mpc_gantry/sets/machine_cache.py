@@ -56,6 +56,7 @@ from .problems import (
     ScenarioModels,
     beam_problem_for,
     delay_samples,
+    design_key,
     head_force_bound,
     head_problem_for,
     scenario_models,
@@ -72,6 +73,7 @@ __all__ = [
     "run_dir",
     "save_run",
     "segment_bounds",
+    "set_key",
     "stored_runs",
 ]
 
@@ -576,3 +578,20 @@ def get_pair(
     if isinstance(design, BankDesign):
         return machine_pair(scenario, machine, design, cache_dir, progress)
     return get_scenario_pair(scenario, machine, cache_dir, progress, rebuild)
+
+
+def set_key(scenario: Any, machine: Machine) -> str:
+    """The key a scenario's pair carries: the bank key of the machine bank it names, else its
+    own design key (:func:`~mpc_gantry.sets.problems.design_key`).
+
+    Parameters
+    ----------
+    scenario : SetScenario
+        The scenario (``set_bank`` as in :func:`get_pair`).
+    machine : Machine
+        Its machine.
+    """
+    design = getattr(scenario, "set_bank", None)
+    if isinstance(design, BankDesign):
+        return bank_key(design, bank_machine(design))
+    return design_key(scenario, machine)

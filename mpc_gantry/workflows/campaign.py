@@ -579,7 +579,8 @@ def run_campaign(
     Raises
     ------
     InputError
-        Bad settings, or ``out_dir`` holds another campaign.
+        Bad settings, ``out_dir`` holds another campaign, or the scenario takes its sets from a
+        machine bank (not supported by campaigns yet).
     NotCertifiableError
         The scenario has no verified set pair.
     """
@@ -589,6 +590,11 @@ def run_campaign(
         else scenario
     st = settings or CampaignSettings()
     _check_backend(st.backend)  # before anything is computed or written
+    if sc.set_bank is not None:
+        # the workers re-load the pair from the scenario's own bank directory; a machine bank's
+        # runs live elsewhere (docs/theory.md §7.3): refused rather than served from another bank
+        raise InputError("sets.bank", sc.set_bank.name,
+                         "no machine bank in a campaign yet: a scenario with its own bank")
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise InputError("out_dir", str(out), "a directory (this path is a file)")

@@ -302,7 +302,8 @@ def certify_part(
     NotCertifiableError
         No verified set pair for the tolerances.
     """
-    from mpc_gantry.sets import design_key, get_pair
+    from mpc_gantry.sets import get_pair
+    from mpc_gantry.sets.machine_cache import set_key
 
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     machine = load_scenario_machine(sc)
@@ -319,7 +320,7 @@ def certify_part(
     if pair is None:
         pair, origin = get_pair(sc, machine, cache_dir, progress=lambda m: say(m, 0, 0))
     else:
-        key = design_key(sc, machine)
+        key = set_key(sc, machine)
         if pair.key != key:
             raise InputError("pair", pair.key, f"the scenario's set pair (design key {key})")
         origin = "given by the caller"
