@@ -219,3 +219,13 @@ def test_a_campaign_refuses_a_scenario_on_a_machine_bank_rather_than_reading_ano
         run_campaign(load_scenario(SMALL), tmp_path / "campaign", cache_dir=tmp_path)
     assert exc.value.field == "sets.bank"
     assert not (tmp_path / "campaign").exists()
+
+
+def test_a_stored_run_is_refused_for_a_bank_whose_design_changed(built):
+    from mpc_gantry.errors import CacheError
+    from mpc_gantry.sets.machine_cache import load_run
+
+    _, res = built
+    design = dataclasses.replace(load_bank_design("yuan2019_laser"), w_contract=3.5)
+    with pytest.raises(CacheError, match="stale machine bank"):
+        load_run(design, bank_machine(design), RUN, res["directory"])
