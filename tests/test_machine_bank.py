@@ -229,3 +229,24 @@ def test_a_stored_run_is_refused_for_a_bank_whose_design_changed(built):
     design = dataclasses.replace(load_bank_design("yuan2019_laser"), w_contract=3.5)
     with pytest.raises(CacheError, match="stale machine bank"):
         load_run(design, bank_machine(design), RUN, res["directory"])
+
+
+def test_a_corrupted_segment_file_of_a_machine_bank_is_refused_and_rebuilt_alone(built, tmp_path):
+    cache, res = built
+    design = load_bank_design("yuan2019_laser")
+    bm = bank_machine(design)
+    d = run_dir(design, bm, RUN, tmp_path)
+    d.parent.mkdir(parents=True)
+    shutil.copytree(Path(res["directory"]), d)
+    before = _arrays(d)
+    f = d / "beam_seg009.npz"
+    raw = bytearray(f.read_bytes())
+    raw[len(raw) // 2] ^= 0xFF  # one flipped byte: the file's hash no longer matches
+    f.write_bytes(bytes(raw))
+    sc = load_scenario(SMALL)
+    pair, origin = machine_pair(sc, load_scenario_machine(sc), design, tmp_path)
+    assert "segments [9] rebuilt alone" in origin
+    assert pair.beam.verification["passed"]
+    # segment 10, kept, is the stored array bit for bit; the run verifies again from its files
+    assert np.array_equal(pair.beam.segments[1][0], before[10][0])
+    assert main(["sets", "verify", str(d)]) == 0
