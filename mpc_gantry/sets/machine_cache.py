@@ -11,6 +11,7 @@ needs, with the bounds those segments certify.
 from __future__ import annotations
 
 import dataclasses
+import json
 import re
 from collections.abc import Callable
 from pathlib import Path
@@ -312,8 +313,7 @@ def _certificates(directory: Path, key: str, run: Run) -> tuple[dict[str, Any],
         meta = bank.manifest.get("bank_metadata") or {}
         certs = list(bank.certificates)
     except CertificateError:
-        import json
-
+        # some file fails its hash: read the manifest alone and keep the files that still load
         try:
             manifest = json.loads((directory / "manifest.json").read_text(encoding="utf-8"))
             meta = manifest["bank_metadata"]
