@@ -65,8 +65,12 @@ __all__ = [
     "verify_axis",
 ]
 
-#: Wall-time cap of the inside-out growth per axis [s].
-GROW_TIME_BUDGET_S = 120.0
+#: Cap on the rows of an inside-out growth iterate: past it the growth stops and returns its last
+#: certified iterate. Counted, not timed (docs/theory.md §6.3): on the 7-segment circle the head
+#: grows 8 -> 10 -> 12 rows, the beam's first iterate has 216 rows and fails its check, and its
+#: second ran into the former 120 s wall-time cap, so the outcome (the seed) depended on the
+#: machine's speed; with this cap it is the same seed, after 17 s.
+GROW_FACET_CAP = 100
 #: Scalings of the LQR input weight tried when the nominal witness gives no inner set.
 R_SCALES = (1.0, 10.0, 100.0, 1000.0, 0.1)
 #: Largest set dimension whose verification starts with the vertex check (the shipped 3- and 5-D
@@ -302,7 +306,7 @@ def _compute_once(
         )
     if algorithm == "grow" and grow_iterations > 0:
         grown = grow_rci(systems, S, seed, C=C, max_iter=grow_iterations,
-                         time_budget_s=GROW_TIME_BUDGET_S)
+                         facet_cap=GROW_FACET_CAP)
         if grown.rci and grown.status in ("converged", "stopped"):
             res = grown
     elif algorithm == "max":
