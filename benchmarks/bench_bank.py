@@ -6,7 +6,9 @@ Each case computes and verifies a scenario's set pair from scratch (no cache), o
 ``n_jobs=1`` and once with ``n_jobs=2``, and stores nothing:
 
 * ``garcia_ballbar`` at its 0.1 mm: the ETEL ballbar bank (one common beam set; workers unused);
-* ``garcia_ballbar`` at 0.05 mm: below the common set's reach, per-segment sets (theory §7.2);
+* ``garcia_ballbar`` at 0.075 mm: near its smallest certifiable tolerance (0.0738 mm on final main
+  of session 5; the 0.05 mm case of before no longer certifies since the intra-sample terms of
+  theory §4.4 empty its head set there);
 * ``garcia_diagonal`` at its 0.1 mm: per-segment sets over ±0.21 m.
 
 For per-segment sets it reports the construction and the check (every segment and every ordered
@@ -35,7 +37,7 @@ from mpc_gantry.workflows.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
-CASES = (("garcia_ballbar", None), ("garcia_ballbar", 5e-5), ("garcia_diagonal", None))
+CASES = (("garcia_ballbar", None), ("garcia_ballbar", 7.5e-5), ("garcia_diagonal", None))
 
 
 def _one(name: str, eps_c: float | None, n_jobs: int) -> tuple[dict[str, Any], Any]:
