@@ -432,6 +432,19 @@ def _part_segments(params: dict[str, Any], d0: SetSpec) -> tuple[float, float, i
     return lo, hi, max(1, math.ceil((hi - lo) / width - 1e-9))
 
 
+def _resolve_toml(name_or_path: str | Path, folder: Path, field: str) -> Path:
+    """An existing ``.toml`` path, or ``folder/NAME.toml`` for a bare name; else an
+    :class:`InputError` on ``field`` that lists the files shipped in ``folder``."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" and p.exists():
+        return p
+    cand = folder / f"{name_or_path}.toml"
+    if cand.exists():
+        return cand
+    known = sorted(x.stem for x in folder.glob("*.toml"))
+    raise InputError(field, str(name_or_path), f"a .toml file or one of: {', '.join(known)}")
+
+
 def resolve_scenario_path(name_or_path: str | Path) -> Path:
     """A scenario by file path or by bare name in ``scenarios/``.
 
@@ -449,14 +462,7 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
     InputError
         Neither; the message lists the shipped scenarios.
     """
-    p = Path(name_or_path)
-    if p.suffix == ".toml" and p.exists():
-        return p
-    cand = SCENARIO_DIR / f"{name_or_path}.toml"
-    if cand.exists():
-        return cand
-    known = sorted(x.stem for x in SCENARIO_DIR.glob("*.toml"))
-    raise InputError("scenario", str(name_or_path), f"a .toml file or one of: {', '.join(known)}")
+    return _resolve_toml(name_or_path, SCENARIO_DIR, "scenario")
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
@@ -645,14 +651,7 @@ def resolve_bank_path(name_or_path: str | Path) -> Path:
     InputError
         Neither; the message lists the shipped banks.
     """
-    p = Path(name_or_path)
-    if p.suffix == ".toml" and p.exists():
-        return p
-    cand = BANK_DIR / f"{name_or_path}.toml"
-    if cand.exists():
-        return cand
-    known = sorted(x.stem for x in BANK_DIR.glob("*.toml"))
-    raise InputError("bank", str(name_or_path), f"a .toml file or one of: {', '.join(known)}")
+    return _resolve_toml(name_or_path, BANK_DIR, "bank")
 
 
 def load_bank_design(name_or_path: str | Path) -> BankDesign:
