@@ -400,6 +400,31 @@ def _pair_from(directory: str | Path, scenario: SetScenario, machine: Machine,
     )
 
 
+def _loadable_certificates(d: Path, rebuild_hint: str
+                           ) -> tuple[dict[str, Any], list[Certificate]]:
+    """The manifest's ``bank_metadata`` and every certificate it lists that still loads (one
+    that is missing or fails its hash is left out, for the caller to rebuild).
+
+    Raises
+    ------
+    CacheError
+        When the manifest itself cannot be read.
+    """
+    try:
+        manifest = json.loads((d / "manifest.json").read_text(encoding="utf-8"))
+        meta = manifest["bank_metadata"]
+        listed = [str(e["file"]) for e in manifest["sets"]]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise CacheError(f"{d}: unreadable manifest ({exc})") from None
+    certs = []
+    for f in listed:
+        try:
+            certs.append(load_certificate(d / f, rebuild_hint=rebuild_hint))
+        except CertificateError:
+            continue
+    return meta, certs
+
+
 def repair_pair(directory: str | Path, scenario: SetScenario, machine: Machine
                 ) -> tuple[SetPair, list[int]]:
     """A per-segment bank with some beam segments missing, corrupted or stale: those segments
@@ -428,21 +453,12 @@ def repair_pair(directory: str | Path, scenario: SetScenario, machine: Machine
         or the rebuilt segments do not hand over (then the whole bank is rebuilt).
     """
     d = Path(directory)
-    try:
-        manifest = json.loads((d / "manifest.json").read_text(encoding="utf-8"))
-        meta = manifest["bank_metadata"]
-        listed = [str(e["file"]) for e in manifest["sets"]]
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise CacheError(f"{d}: unreadable manifest ({exc})") from None
+    meta, loaded = _loadable_certificates(d, REBUILD_COMMAND)
     if not meta.get("beam", {}).get("segmented"):
         raise CacheError(f"{d}: not a per-segment bank")
-    certs: dict[str, Certificate] = {}
-    for f in listed:
-        try:
-            c = load_certificate(d / f, rebuild_hint=REBUILD_COMMAND)
-        except CertificateError:
-            continue  # a segment that is missing or corrupted is rebuilt; the head is required
-        certs[c.metadata["caller"]["axis"] + str(c.metadata["caller"]["segment"])] = c
+    # a segment that is missing or corrupted is rebuilt; the head is required
+    certs = {c.metadata["caller"]["axis"] + str(c.metadata["caller"]["segment"]): c
+             for c in loaded}
     pair = _pair_from(d, scenario, machine, meta, certs, repair=True)
     save_pair(pair, d, scenario, machine)
     return pair, list(pair.beam.verification.get("rebuilt_segments", []))

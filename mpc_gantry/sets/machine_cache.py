@@ -11,7 +11,6 @@ needs, with the bounds those segments certify.
 from __future__ import annotations
 
 import dataclasses
-import json
 import re
 from collections.abc import Callable
 from pathlib import Path
@@ -20,7 +19,6 @@ from typing import Any
 import numpy as np
 
 from invariant_sets import Certificate, CertificateError, chain_successors, read_bank, write_bank
-from invariant_sets.certificate import load_certificate
 from mpc_gantry.errors import CacheError, NotCertifiableError
 from mpc_gantry.machine.parameters import Machine, load_machine
 from mpc_gantry.models.budget import Allocation, allocate
@@ -29,6 +27,7 @@ from mpc_gantry.models.lti import MM_S, SegmentGrid, SwitchedBank
 from .cache import (
     PRODUCER,
     _axis_entries,
+    _loadable_certificates,
     _pair_metadata,
     _repaired_segments,
     _stored_axis,
@@ -79,6 +78,9 @@ __all__ = [
 ]
 
 Run = tuple[int, int]
+
+#: What a refused machine-bank file's message tells the user to run.
+MACHINE_REBUILD_HINT = "mpc-gantry sets build --machine ..."
 Say = Callable[[str], object]
 
 
@@ -309,23 +311,12 @@ def _certificates(directory: Path, key: str, run: Run) -> tuple[dict[str, Any],
     """A run's manifest metadata and its certificates that load and carry their own key (a
     segment whose key differs counts as missing: it is rebuilt, never used)."""
     try:
-        bank = read_bank(directory, rebuild_hint="mpc-gantry sets build --machine ...")
+        bank = read_bank(directory, rebuild_hint=MACHINE_REBUILD_HINT)
         meta = bank.manifest.get("bank_metadata") or {}
         certs = list(bank.certificates)
     except CertificateError:
         # some file fails its hash: read the manifest alone and keep the files that still load
-        try:
-            manifest = json.loads((directory / "manifest.json").read_text(encoding="utf-8"))
-            meta = manifest["bank_metadata"]
-            files = [str(e["file"]) for e in manifest["sets"]]
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise CacheError(f"{directory}: unreadable manifest ({exc})") from None
-        certs = []
-        for f in files:
-            try:
-                certs.append(load_certificate(directory / f))
-            except CertificateError:
-                continue
+        meta, certs = _loadable_certificates(directory, MACHINE_REBUILD_HINT)
     out = {}
     for c in certs:
         cm = c.metadata["caller"]
