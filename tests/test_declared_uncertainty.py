@@ -153,8 +153,11 @@ def test_one_sample_of_delay_is_modelled_and_the_delayed_plant_certifies(circle_
                        extra='\n[uncertainty]\ndelay = { samples = 1, source = "test" }\n')
     cert = certify(str(delayed), cache_dir=tmp_path / "sets", compare=False)
     assert cert.verdict == "PASS", cert.reasons
-    assert cert.pair.head.problem.delay == 1 and cert.pair.beam.problem.n == 8
-    assert "i_x pending" in cert.pair.head.extents
+    # beam: 5 model states, 2 pending currents, the reference acceleration acting now (the
+    # known input is the next one, previewed) and the head force acting now
+    assert cert.pair.head.problem.delay == 1 and cert.pair.beam.problem.n == 9
+    assert {"i_x pending", "a_x pending"} <= set(cert.pair.head.extents)
+    assert {"a_y pending", "f_x pending"} <= set(cert.pair.beam.extents)
     s = cert.summary()
     bound = s["bounds"]["certified_contour_bound_m"]
     assert bound <= 0.5e-3

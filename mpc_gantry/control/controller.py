@@ -260,19 +260,22 @@ class BoundedErrorMPC:
         xi_x, xi_y = self._measured_states(fb)
         x_dot = float(xi_x[1]) * MM_S
         zx = head_state(xd, vx, fb.x_m, x_dot)
-        if self.delay:
-            zx = np.append(zx, self._pend_x)
+        # with delay the reference acceleration acting now is a state and the known input is
+        # the previewed one of the next sample, which the input chosen now meets (theory §8.5)
+        d = self.delay
+        if d:
+            zx = np.append(zx, [self._pend_x, self.a_x[k]])
         seg = self.grid.segment_of(fb.x_m)
-        tx = self._ff_x[k + self.delay : k + self.delay + N] if self.feedforward else None
-        rx = self.mpc_x.step(zx, self.a_x[k : k + N], u_target=tx)
+        tx = self._ff_x[k + d : k + d + N] if self.feedforward else None
+        rx = self.mpc_x.step(zx, self.a_x[k + d : k + d + N], u_target=tx)
         ix = float(rx.u[0])
         f0, f_prev = self._head_force_preview(ix, x_dot, xi_x, rx)
-        a_prev_y = np.column_stack([self.a_y[k : k + N], f_prev])
+        a_prev_y = np.column_stack([self.a_y[k + d : k + d + N], f_prev])
         ty = self._beam_target(k, seg, f_prev) if self.feedforward else None
         zy = beam_state(yd, vy, fb.y_N, float(xi_y[1]) * MM_S, fb.theta, float(xi_y[3]) * MM_S,
                         cp.d)
         if self.delay:
-            zy = np.concatenate([zy, self._pend_y, [self._f_pend]])
+            zy = np.concatenate([zy, self._pend_y, [self.a_y[k], self._f_pend]])
         ry = self.mpc_y.step(zy, a_prev_y, segment=seg, u_target=ty)
         u = np.array([ix, float(ry.u[0]), float(ry.u[1])])
         events: list[str] = []

@@ -78,7 +78,8 @@ __all__ = [
 #: 2: W from the force budget and the exact measurement-error propagation (no hand margins).
 #: 3: encoders only: W of the measured state with velocities rebuilt from the readings.
 #: 4: the segment mismatch bounded over the head's travel within the sample too (W changes).
-SCHEMA_VERSION = 4
+#: 5: with delay the reference acceleration acting now is a state, the next one the known input.
+SCHEMA_VERSION = 5
 #: The sets bound each axis' speed by the reference limit plus this [m/s].
 SPEED_CAP_MARGIN = 0.5
 #: The beam set bounds the angular rate by this [mrad/s].
@@ -746,7 +747,7 @@ def head_problem_for(
     pending input as a state when ``delay`` is 1."""
     pb = head_problem(sm.cp, sm.bank.head, alloc, scenario.feed.v_max[0],
                       scenario.feed.a_max[0], budget.head_box, e_meas)
-    return delayed_problem(pb) if delay else pb
+    return delayed_problem(pb, delayed_known=(0,)) if delay else pb
 
 
 def beam_problem_for(
@@ -759,4 +760,4 @@ def beam_problem_for(
     st = scenario.sets
     pb = beam_problem(sm.cp, sm.bank, alloc, scenario.feed.v_max[1], scenario.feed.a_max[1],
                       f_bar, st.w_contract, budget.beam_box, e_meas, previous)
-    return delayed_problem(pb, delayed_known=(1,)) if delay else pb
+    return delayed_problem(pb, delayed_known=(0, 1)) if delay else pb
