@@ -28,6 +28,7 @@ from mpc_gantry.workflows.runs import load_scenario_machine
 from mpc_gantry.workflows.scenario import load_bank_design, load_scenario
 
 SMALL = Path(__file__).parent / "data" / "yuan2019_bank_small.toml"
+SMALL_DECLARED = Path(__file__).parent / "data" / "yuan2019_bank_small_declared.toml"
 RANGE = (-0.10, 0.10)  # segments 8..11 of the bank's 20
 RUN = (8, 12)
 
@@ -100,6 +101,25 @@ def test_a_scenario_inside_the_bank_passes_certification_in_closed_loop_on_the_b
     assert c.origin == f"machine bank yuan2019_laser run {RUN}"
     assert c.bound <= c.scenario.tolerance.eps_c
     assert len(c.pair.beam.segments) == 2
+
+
+def test_the_bank_declared_as_a_real_machine_certifies_a_circle_on_a_delayed_drawn_noisy_plant(
+        tmp_path):
+    """The shipped circle's declaration (one sample of delay, 0.05 x the goal box, 10 nm noise
+    bound) on the machine bank: its run verifies, and a circle on it passes on a plant drawn
+    inside the box with the delay and noise at the bound (the bound holds, W is kept)."""
+    cache = tmp_path / "cache"
+    res = build_machine_bank("yuan2019_laser_declared", -0.02, 0.02, cache_dir=cache)
+    assert res["verified"] and res["run"] == [9, 11]
+    c = certify(load_scenario(SMALL_DECLARED), cache_dir=cache, compare=False)
+    assert c.verdict == "PASS", c.reasons
+    assert c.origin == "machine bank yuan2019_laser_declared run (9, 11)"
+    assert c.pair.beam.problem.delay == 1 and c.pair.beam.problem.n == 9
+    s = c.summary()
+    assert s["achieved"]["max_contour_error_m"] <= s["bounds"]["certified_contour_bound_m"]
+    assert s["bounds"]["certified_contour_bound_m"] <= 0.5e-3
+    assert 0.0 < s["disturbance"]["max_utilisation"] <= 1.0
+    assert s["uncertainty"]["delay_samples"] == 1
 
 
 @pytest.mark.parametrize(("change", "field"), [
