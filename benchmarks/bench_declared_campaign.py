@@ -2,15 +2,15 @@
 give 0 runs outside W and 0 broken bounds; at 1.5 lambda* (of the declared box) runs must be
 flagged.
 
-Two campaigns of the shipped ``yuan2019_circle`` (one sample of delay, 0.05 x the issue-10 goal
+Two campaigns of the shipped ``yuan2019_circle`` (one sample of delay, 0.15 x the issue-10 goal
 box, bounded noise) with the default variation (every path kind, 50-100 % feed): ``--runs``
 runs at the declared scale, and ``--flag-runs`` runs at ``--flag-scale`` (1.5 lambda*, with
-lambda* measured by ``mpc-gantry margin``: 2.1 for this box). Prints the outcome counts, the
+lambda* measured by ``mpc-gantry margin``: 2.18 for this box). Prints the outcome counts, the
 worst use of W, the worst contour error against its bound and the run time, and writes
 ``benchmarks/results/bench_declared_campaign.json``. Not a test: it takes minutes.
 
 Usage: ``python benchmarks/bench_declared_campaign.py [--runs 200] [--flag-runs 20]
-[--flag-scale 3.15] [--jobs 1] [--cache DIR]``
+[--flag-scale 3.27] [--jobs 1] [--cache DIR]``
 """
 
 from __future__ import annotations
@@ -64,7 +64,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=200)
     ap.add_argument("--flag-runs", type=int, default=20)
-    ap.add_argument("--flag-scale", type=float, default=3.15, help="1.5 lambda* (2.1 here)")
+    ap.add_argument("--flag-scale", type=float, default=3.27, help="1.5 lambda* (2.18 here)")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--cache", default=None)
     a = ap.parse_args()
