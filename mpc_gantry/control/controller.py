@@ -274,7 +274,7 @@ class BoundedErrorMPC:
         ty = self._beam_target(k, seg, f_prev) if self.feedforward else None
         zy = beam_state(yd, vy, fb.y_N, float(xi_y[1]) * MM_S, fb.theta, float(xi_y[3]) * MM_S,
                         cp.d)
-        if self.delay:
+        if d:
             zy = np.concatenate([zy, self._pend_y, [self.a_y[k], self._f_pend]])
         ry = self.mpc_y.step(zy, a_prev_y, segment=seg, u_target=ty)
         u = np.array([ix, float(ry.u[0]), float(ry.u[1])])

@@ -249,7 +249,8 @@ class AxisProblem:
         Samples of input delay the systems include (0 or 1): the state is then
         ``(z, pending inputs, pending delayed known inputs)`` (:func:`delayed_problem`).
     delayed_known : tuple of int
-        Known-input columns of the undelayed models that are delayed too (the beam's head force).
+        Known-input columns of the undelayed models fixed one sample before they act (with
+        delay: all of them, the reference acceleration and the beam's head force).
     base_systems : tuple of LinearSystem
         The undelayed systems (a gain designed on them is turned into a witness of ``systems``);
         empty when ``delay`` is 0 (then they are ``systems``).
@@ -302,20 +303,26 @@ class AxisProblem:
         return delayed_witness(self.base_systems[i], K, K_a, self.delayed_known)
 
 
-def delayed_problem(problem: AxisProblem, delayed_known: tuple[int, ...] = ()) -> AxisProblem:
-    """The problem with one sample of computation delay: pending inputs (and the delayed known
-    inputs) as states, exactly (docs/theory.md §8.5).
+def delayed_problem(problem: AxisProblem, delayed_known: tuple[int, ...] | None = None
+                    ) -> AxisProblem:
+    """The problem with one sample of computation delay: pending inputs and the known inputs
+    acting now as states, exactly (docs/theory.md §8.5).
 
     Parameters
     ----------
     problem : AxisProblem
         The undelayed problem.
-    delayed_known : tuple of int
-        Known-input columns fixed one sample before they act.
+    delayed_known : tuple of int, optional
+        Known-input columns fixed one sample before they act. Default: every column. The
+        gantry's known inputs all are: the reference acceleration is on the previewed path and
+        the beam's head force is fixed by the head's input one sample ahead; a column left out
+        would act unanswered for a sample, since the input chosen now acts from the next one.
     """
     if problem.delay:
         raise ValueError("problem: already delayed; allowed: an undelayed problem")
     base = problem.systems
+    if delayed_known is None:
+        delayed_known = tuple(range(base[0].E_a.shape[1]))
     systems = tuple(with_input_delay(s, delayed_known) for s in base)
     n = problem.models[0].F.shape[0]
     extra = systems[0].F.shape[0] - n
@@ -743,11 +750,11 @@ def head_problem_for(
     scenario: SetScenario, sm: ScenarioModels, alloc: Allocation, budget: ForceBudget,
     e_meas: float, delay: int = 0,
 ) -> AxisProblem:
-    """:func:`head_problem` with the scenario's head-axis reference limits and budget, with the
-    pending input as a state when ``delay`` is 1."""
+    """:func:`head_problem` with the scenario's head-axis reference limits and budget; with
+    ``delay`` 1 the pending input and the reference acceleration acting now are states."""
     pb = head_problem(sm.cp, sm.bank.head, alloc, scenario.feed.v_max[0],
                       scenario.feed.a_max[0], budget.head_box, e_meas)
-    return delayed_problem(pb, delayed_known=(0,)) if delay else pb
+    return delayed_problem(pb) if delay else pb
 
 
 def beam_problem_for(
@@ -755,9 +762,10 @@ def beam_problem_for(
     budget: ForceBudget, e_meas: float, delay: int = 0, previous: str = "all",
 ) -> AxisProblem:
     """:func:`beam_problem` with the scenario's beam-axis limits, contract and budget; with
-    ``delay`` 1 the pending inputs and the head force (fixed by the head's pending input one
-    sample ahead) are states; ``previous`` as in :func:`beam_problem`."""
+    ``delay`` 1 the pending inputs, the reference acceleration and the head force acting now
+    (the head force fixed by the head's pending input) are states; ``previous`` as in
+    :func:`beam_problem`."""
     st = scenario.sets
     pb = beam_problem(sm.cp, sm.bank, alloc, scenario.feed.v_max[1], scenario.feed.a_max[1],
                       f_bar, st.w_contract, budget.beam_box, e_meas, previous)
-    return delayed_problem(pb, delayed_known=(0, 1)) if delay else pb
+    return delayed_problem(pb) if delay else pb
