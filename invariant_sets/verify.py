@@ -271,7 +271,17 @@ def _enumerate_vertices(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, bool,
     As = A * half[None, :]
     bs = b - A @ centre
     nrm = np.linalg.norm(As, axis=1)
-    As, bs = _drop_redundant(As / nrm[:, None], bs / nrm)
+    As, bs = As / nrm[:, None], bs / nrm
+    # cddlib on every row first: most sets enumerate at once, and the result is accepted only by
+    # the same check as below; the redundant rows (one LP each) are dropped only when it fails.
+    # (The bounding box is finite, so rays here are a numerical failure, not unboundedness.)
+    try:
+        Vs, bounded = _cdd_vertices(As, bs, None)
+        if bounded and Vs.shape[0] and _is_vertex_set(Vs, As, bs):
+            return centre + Vs * half, True, "cddlib, every row"
+    except RuntimeError:
+        pass
+    As, bs = _drop_redundant(As, bs)
     for Vs, bounded, how in _vertex_candidates(As, bs):
         if not bounded:
             return np.zeros((0, n)), False, "unbounded (cddlib rays)"
@@ -526,6 +536,20 @@ def verify_rci(
     )
 
 
+def _repeat_block(blk: np.ndarray, N: int) -> sp.csr_matrix:
+    """``N`` copies of ``blk`` on the diagonal, as CSR, built from index arithmetic (the same
+    matrix as ``scipy.sparse.block_diag([blk] * N)``, which spent more time assembling the
+    verification LPs than HiGHS spent solving them)."""
+    r, c = blk.shape
+    b = sp.csr_matrix(blk)
+    nnz = b.nnz
+    data = np.tile(b.data, N)
+    indices = (b.indices[None, :] + c * np.arange(N)[:, None]).ravel()
+    indptr = np.concatenate([(b.indptr[:-1][None, :] + nnz * np.arange(N)[:, None]).ravel(),
+                             [N * nnz]])
+    return sp.csr_matrix((data, indices, indptr), shape=(N * r, N * c))
+
+
 def _block_lp(
     AG: np.ndarray,
     rhs: np.ndarray,
@@ -543,8 +567,7 @@ def _block_lp(
         blk_rows.append(np.hstack([UA, np.zeros((UA.shape[0], 1))]))
     if y_rhs is not None:
         blk_rows.append(np.hstack([Yu, np.zeros((Yu.shape[0], 1))]))
-    blk = np.vstack(blk_rows)
-    A_ub = sp.block_diag([sp.csr_matrix(blk)] * N, format="csr")
+    A_ub = _repeat_block(np.vstack(blk_rows), N)
     parts = [rhs]
     if UA.size:
         parts.append(np.broadcast_to(Ub, (N, Ub.size)))

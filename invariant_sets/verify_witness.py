@@ -29,7 +29,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import ArrayLike
 from scipy.optimize import linprog
 
@@ -39,6 +38,7 @@ from .verify import (
     VerificationResult,
     _as_models,
     _box_corners,
+    _repeat_block,
     _unit_rows,
 )
 
@@ -55,11 +55,10 @@ def _max_over_R(D: np.ndarray, H_A: np.ndarray, H_b: np.ndarray) -> tuple[np.nda
     all solved). The values are recomputed in floating point from the returned maximisers."""
     n = H_A.shape[1]
     out = np.empty(D.shape[0])
-    blk = sp.csr_matrix(H_A)
     for start in range(0, D.shape[0], _BLOCK):
         Dc = D[start : start + _BLOCK]
         N = Dc.shape[0]
-        res = linprog(-Dc.ravel(), A_ub=sp.block_diag([blk] * N, format="csr"),
+        res = linprog(-Dc.ravel(), A_ub=_repeat_block(H_A, N),
                       b_ub=np.tile(H_b, N), bounds=[(None, None)] * (n * N), method="highs",
                       options=_VERIFY_HIGHS)
         if res.status != 0:

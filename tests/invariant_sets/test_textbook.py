@@ -152,3 +152,19 @@ def test_rpi_inner_matches_closed_loop_support_values():
         M = Acl @ M
     ref = Polytope(np.vstack(rows + [K, -K]), np.concatenate(rhs + [[10.0, 10.0]]))
     assert ref.contains_polytope(r.set, tol=1e-7) and r.set.contains_polytope(ref, tol=1e-7)
+
+
+def test_the_verifiers_stacked_lp_matrix_is_the_block_diagonal_of_its_block():
+    import scipy.sparse as sp
+
+    from invariant_sets.verify import _repeat_block
+
+    rng = np.random.default_rng(3)
+    for shape in ((5, 3), (1, 1), (7, 4)):
+        blk = rng.normal(size=shape)
+        blk[blk < 0.3] = 0.0  # sparse blocks, and rows with no entry at all
+        for copies in (1, 3, 17):
+            got = _repeat_block(blk, copies)
+            want = sp.block_diag([sp.csr_matrix(blk)] * copies, format="csr")
+            assert got.shape == want.shape
+            assert abs(got - want).max() == 0.0
