@@ -17,7 +17,11 @@ from numpy.typing import ArrayLike
 
 from .polytope import Polytope, box_vertices
 
-__all__ = ["LinearSystem", "as_system_list"]
+__all__ = ["W_VERTEX_MAX_DIM", "LinearSystem", "as_system_list"]
+
+#: Largest dimension of W whose support is taken from its vertices (enumerated once) instead of one
+#: LP per direction: the gantry's residual sets have one (head) and two (beam) dimensions.
+W_VERTEX_MAX_DIM = 3
 
 
 def _mat(x: ArrayLike, name: str, shape: tuple[int | None, int | None]) -> np.ndarray:
@@ -86,6 +90,7 @@ class LinearSystem:
     Y_a: np.ndarray
     Y_b: np.ndarray
     _W: Polytope = field(init=False, repr=False)
+    _W_vertices: np.ndarray | None = field(init=False, repr=False, compare=False)
 
     def __init__(
         self,
@@ -172,6 +177,7 @@ class LinearSystem:
             val.setflags(write=False)
             object.__setattr__(self, name, val)
         object.__setattr__(self, "_W", W)
+        object.__setattr__(self, "_W_vertices", None)
 
     # ------------------------------------------------------------------ dimensions
     @property
@@ -217,7 +223,28 @@ class LinearSystem:
         """``h_W((A E_w)^T)`` row by row: the worst effect of ``w`` on each row of ``A``."""
         if A.shape[0] == 0:
             return np.zeros(0)
-        return self._W.support(A @ self.E_w)
+        D = A @ self.E_w
+        V = self._w_vertices()
+        if V.shape[0]:
+            return np.asarray(np.max(D @ V.T, axis=1))
+        return self._W.support(D)
+
+    def _w_vertices(self) -> np.ndarray:
+        """W's vertices when it has at most :data:`W_VERTEX_MAX_DIM` dimensions (no rows
+        otherwise, or when the enumeration fails), computed once: the inner-set iteration asks
+        for h_W in thousands of directions, and one LP each cost more than the rest of the
+        iteration (docs/invariant_sets.md, "Measured")."""
+        if self._W_vertices is None:
+            V = np.zeros((0, self.q))
+            if self.q <= W_VERTEX_MAX_DIM:
+                try:
+                    V = self._W.vertices()
+                except ValueError:
+                    V = np.zeros((0, self.q))
+            V.setflags(write=False)
+            object.__setattr__(self, "_W_vertices", V)
+        assert self._W_vertices is not None
+        return self._W_vertices
 
     def step(self, z: ArrayLike, u: ArrayLike, a: ArrayLike, w: ArrayLike) -> np.ndarray:
         """One step of the dynamics."""
