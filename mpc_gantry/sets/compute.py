@@ -246,31 +246,44 @@ def _designed_gains(problem: AxisProblem, indices: Sequence[int], per_model: boo
     return out
 
 
+def _weightings(first: tuple[bool, float] | None) -> list[tuple[bool, float]]:
+    """The witness weightings in the order they are tried: one common gain, then one per model,
+    each over :data:`R_SCALES`; ``first`` (the one that held the previous round's models) leads."""
+    order = [(pm, sc) for pm in (False, True) for sc in R_SCALES]
+    if first is not None and first in order:
+        order.remove(first)
+        order.insert(0, first)
+    return order
+
+
 def _inner_seed(
-    problem: AxisProblem, active: list[int], S: Polytope, C: Polytope
+    problem: AxisProblem, active: list[int], S: Polytope, C: Polytope,
+    first: tuple[bool, float] | None = None,
 ) -> RCIResult:
     """The closed-loop invariant set of the LQR witness on the models ``active``.
 
     The feedback is only a witness for the inner set: if the nominal LQR is too aggressive for
     the input limits (or too soft for the disturbance), try softer and stiffer weightings; if one
     gain for all models cannot hold them (a wide head range changes the coupling), give each
-    model its own gain and feedforward (the set stays one set, RCI for every model).
+    model its own gain and feedforward (the set stays one set, RCI for every model). ``first``
+    is tried first: when models join the computation after a failed verification, the weighting
+    that held the others usually holds them too, and a weighting that fails costs a long
+    iteration before its set empties (12 s of the delayed beam's 39 s on the shipped circle).
     """
     systems = [problem.systems[i] for i in active]
     gd = problem.gain_design
     if gd is None:
         return rpi_inner(systems, S, C, K=problem.K, K_a=problem.K_a)
     seed: RCIResult | None = None
-    for per_model in (False, True):
-        for scale in R_SCALES:
-            gains = _designed_gains(problem, active, per_model, scale)
-            K = [g[0] for g in gains]
-            K_a = [g[1] for g in gains]
-            seed = rpi_inner(systems, S, C, K=K, K_a=K_a)
-            if seed.status == "converged":
-                seed.info["R_scale"] = scale
-                seed.info["per_model_gains"] = per_model
-                return seed
+    for per_model, scale in _weightings(first):
+        gains = _designed_gains(problem, active, per_model, scale)
+        K = [g[0] for g in gains]
+        K_a = [g[1] for g in gains]
+        seed = rpi_inner(systems, S, C, K=K, K_a=K_a)
+        if seed.status == "converged":
+            seed.info["R_scale"] = scale
+            seed.info["per_model_gains"] = per_model
+            return seed
     assert seed is not None  # R_SCALES is not empty
     return seed
 
@@ -292,12 +305,13 @@ def witness_gains(problem: AxisProblem, seed: RCIResult
 
 def _compute_once(
     problem: AxisProblem, active: list[int], S: Polytope, C: Polytope, algorithm: str,
-    grow_iterations: int,
+    grow_iterations: int, first: tuple[bool, float] | None = None,
 ) -> tuple[RCIResult, RCIResult]:
     """One computation of the axis set on the models ``active`` (not yet verified): the result
-    and the inner seed it started from (the same object when the inner set is the result)."""
+    and the inner seed it started from (the same object when the inner set is the result);
+    ``first`` as for :func:`_inner_seed`."""
     systems: list[LinearSystem] = [problem.systems[i] for i in active]
-    seed = _inner_seed(problem, active, S, C)
+    seed = _inner_seed(problem, active, S, C, first)
     res = seed
     if seed.status != "converged" and algorithm != "max":
         raise NotCertifiableError(
@@ -345,9 +359,12 @@ def compute_axis(
     active = sorted({0, n_mod // 2, n_mod - 1})
     t0 = time.perf_counter()
     rounds = 0
+    first: tuple[bool, float] | None = None
     while True:
         rounds += 1
-        res, seed = _compute_once(problem, active, S, C, algorithm, grow_iterations)
+        res, seed = _compute_once(problem, active, S, C, algorithm, grow_iterations, first)
+        if "R_scale" in seed.info:
+            first = (bool(seed.info["per_model_gains"]), float(seed.info["R_scale"]))
         P = res.P.minimal(C)
         A, b = np.array(P.A), np.array(P.b)
         # only the inner set itself is held by its seed's feedback
