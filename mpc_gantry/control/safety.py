@@ -48,6 +48,7 @@ from dataclasses import dataclass
 from typing import TypeAlias
 
 import numpy as np
+import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import linprog
 
@@ -176,17 +177,22 @@ def support_function(W_A: ArrayLike, W_b: ArrayLike, C: ArrayLike) -> FloatArray
     if box is not None:
         # Box (possibly one-sided per row): exact interval per coordinate, closed form.
         return _box_support(box[0], box[1], C)
-    out = np.empty(C.shape[0])
-    for i, c in enumerate(C):
-        if not np.any(c):
-            out[i] = 0.0
-            continue
-        res = linprog(-c, A_ub=W_A, b_ub=W_b, bounds=[(None, None)] * q, method="highs")
-        if res.status == 2:
-            raise InputError("W", "empty polytope", "a nonempty disturbance set")
-        if res.status != 0:
-            raise InputError("W", f"LP status {res.status} ({res.message})", "a bounded set")
-        out[i] = -res.fun
+    out = np.zeros(C.shape[0])
+    rows = np.flatnonzero(np.any(C != 0, axis=1))
+    if rows.size == 0:
+        return out
+    # one LP for all directions, block-separable (maximising the sum maximises each block): one
+    # solver call instead of one per row, which made building the controller take seconds
+    N = rows.size
+    A_ub = sp.kron(sp.identity(N, format="csr"), sp.csr_matrix(W_A), format="csr")
+    res = linprog(-C[rows].ravel(), A_ub=A_ub, b_ub=np.tile(W_b, N),
+                  bounds=[(None, None)] * (q * N), method="highs")
+    if res.status == 2:
+        raise InputError("W", "empty polytope", "a nonempty disturbance set")
+    if res.status != 0:
+        raise InputError("W", f"LP status {res.status} ({res.message})", "a bounded set")
+    # the values from the maximisers, row by row (not the summed objective)
+    out[rows] = np.einsum("ij,ij->i", C[rows], res.x.reshape(N, q))
     return out
 
 
