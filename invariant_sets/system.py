@@ -20,7 +20,8 @@ from .polytope import Polytope, box_vertices
 __all__ = ["W_VERTEX_MAX_DIM", "LinearSystem", "as_system_list"]
 
 #: Largest dimension of W whose support is taken from its vertices (enumerated once) instead of one
-#: LP per direction: the gantry's residual sets have one (head) and two (beam) dimensions.
+#: LP per direction (low-dimensional disturbance sets are the common case: a residual of one or two
+#: generalised forces).
 W_VERTEX_MAX_DIM = 3
 
 
