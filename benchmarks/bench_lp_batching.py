@@ -20,7 +20,6 @@ Usage: ``python benchmarks/bench_lp_batching.py [--scenario tests/data/yuan2019_
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import tempfile
 import time
@@ -35,7 +34,7 @@ from scipy.optimize import linprog
 from invariant_sets import LinearSystem
 from invariant_sets.verify import _repeat_block
 from mpc_gantry.control.safety import support_function
-from mpc_gantry.fileio import write_atomic
+from mpc_gantry.fileio import write_json_atomic
 from mpc_gantry.sets import get_pair
 from mpc_gantry.workflows.runs import load_scenario_machine
 from mpc_gantry.workflows.scenario import load_scenario
@@ -113,9 +112,9 @@ def main() -> None:
         print(f"{r['what']} | {r['size']} | {r['now_s'] * 1e3:.2f} | {r['before_s'] * 1e3:.1f} | "
               f"{r['speedup']:.0f}x | {r['max_rel_diff']:.1e}")
     RESULTS.mkdir(parents=True, exist_ok=True)
-    out = {"scenario": sc.name, "machine": platform.node(), "rows": rows,
-           "python": platform.python_version()}
-    write_atomic(RESULTS / "bench_lp_batching.json", json.dumps(out, indent=2))
+    write_json_atomic(RESULTS / "bench_lp_batching.json", {
+        "scenario": sc.name, "rows": rows, "machine": platform.node(),
+        "python": platform.python_version()})
 
 
 if __name__ == "__main__":
