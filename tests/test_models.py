@@ -213,3 +213,24 @@ def test_bank_models_vary_with_head_position():
     assert np.all(np.diff(cross) != 0)
     s, m = bank.beam_for(0.05)
     assert m.x_bar_m == pytest.approx(bank.grid.centres[s])
+
+
+def test_the_allocation_keeps_a_rounding_sized_room_so_the_summed_back_bound_stays_in_tolerance():
+    # the budget's terms summed back in another order must not land a rounding above eps: the
+    # ETEL point-to-point with delay filled eps_y and certified 50.000000000000001 um against 50
+    from mpc_gantry.models.budget import ROUNDING_ROOM, allocate, certified_bounds
+
+    rng = np.random.default_rng(1)
+    for _ in range(2000):
+        eps_x, eps_y = rng.uniform(2e-5, 2e-3, size=2)
+        th = rng.uniform(1e-6, 1e-4)
+        d, L, q, x_abs = rng.uniform(0.0, 0.3), rng.uniform(0.2, 1.0), 1e-7, rng.uniform(0, 0.7)
+        intra = (rng.uniform(0, 1e-6), rng.uniform(0, 1e-6))
+        try:
+            a = allocate(eps_x, eps_y, th, d, L, q, x_abs, intra)
+        except Exception:
+            continue  # a budget with no room for the sets
+        b = certified_bounds(a.eps_x_set, th, a.eps_y_set, d, L, q, x_abs, intra)
+        assert b.ex <= eps_x and b.ey <= eps_y
+        # and the room is a rounding's size, not a margin
+        assert eps_y - b.ey <= 2 * ROUNDING_ROOM * eps_y

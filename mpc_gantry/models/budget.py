@@ -26,7 +26,11 @@ from dataclasses import dataclass
 from mpc_gantry.errors import NotCertifiableError
 from mpc_gantry.validation import check_number
 
-__all__ = ["Allocation", "allocate", "CertifiedBounds", "certified_bounds"]
+__all__ = ["ROUNDING_ROOM", "Allocation", "allocate", "CertifiedBounds", "certified_bounds"]
+
+#: Room (relative to the tolerance) between the sets' tolerance rows and what the budget leaves:
+#: far below any physical size (5e-14 m on 50 um), far above the rounding of summing the terms.
+ROUNDING_ROOM = 1e-9
 
 
 @dataclass(frozen=True)
@@ -112,8 +116,12 @@ def allocate(
         "kinematics |x_m| theta^3/6": x_abs_max * th**3 / 6,
         "between samples Ts^2/8 max|e''|": float(intra_sample[1]),
     }
-    ex = eps_x - sum(terms_x.values())
-    ey = eps_y - sum(terms_y.values())
+    # the rows sit ROUNDING_ROOM (relative) inside what is left, so that the bound summed back
+    # from a set that fills its rows (certified_bounds, another order of the same terms) is not
+    # above the tolerance by a rounding: a set filling eps_y exactly certified 50.000000000000001
+    # um against 50 um and failed
+    ex = eps_x - sum(terms_x.values()) - ROUNDING_ROOM * eps_x
+    ey = eps_y - sum(terms_y.values()) - ROUNDING_ROOM * eps_y
     if ex <= 0 or ey <= 0:
         raise NotCertifiableError(
             f"the error budget leaves no room for the sets (eps_x_set = {ex:.3g} m, "

@@ -79,7 +79,8 @@ __all__ = [
 #: 3: encoders only: W of the measured state with velocities rebuilt from the readings.
 #: 4: the segment mismatch bounded over the head's travel within the sample too (W changes).
 #: 5: with delay the reference acceleration acting now is a state, the next one the known input.
-SCHEMA_VERSION = 5
+#: 6: the tolerance rows sit ROUNDING_ROOM inside the allocation (mpc_gantry/models/budget.py).
+SCHEMA_VERSION = 6
 #: The sets bound each axis' speed by the reference limit plus this [m/s].
 SPEED_CAP_MARGIN = 0.5
 #: The beam set bounds the angular rate by this [mrad/s].
