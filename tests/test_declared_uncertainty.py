@@ -169,6 +169,26 @@ def test_one_sample_of_delay_is_modelled_and_the_delayed_plant_certifies(circle_
                for t in s["w_budget"])
 
 
+def test_the_etel_point_to_point_with_a_sample_of_delay_certifies_with_a_held_heads_feed(
+    data_dir, tmp_path
+):
+    """With the head axis' feed limits those of the held head (the path never moves it), the
+    ETEL's delayed sets exist and fill the tolerance rows; the bound summed back from them is
+    within eps_x and eps_y (it exceeded eps_y by one rounding before the allocation kept
+    ROUNDING_ROOM), and the delayed plant keeps it."""
+    cert = certify(str(data_dir / "garcia_point_to_point_delayed.toml"),
+                   cache_dir=tmp_path / "sets", compare=False)
+    assert cert.verdict == "PASS", cert.reasons
+    assert cert.pair.head.problem.delay == 1 and cert.pair.beam.problem.n == 9
+    b = cert.pair.bounds
+    tol = cert.scenario.tolerance
+    assert b.ex <= tol.eps_x and b.ey <= tol.eps_y
+    assert b.ey > 0.999 * tol.eps_y  # the sets do fill the rows: the case the rounding hit
+    s = cert.summary()
+    assert s["achieved"]["max_contour_error_m"] <= s["bounds"]["certified_contour_bound_m"]
+    assert s["disturbance"]["max_utilisation"] <= 1.0
+
+
 @pytest.mark.slow
 def test_a_plant_delay_the_sets_do_not_model_fails_with_the_reason(circle_7seg, tmp_path):
     lagging = _variant(circle_7seg, tmp_path, "lagging", plant={"input_delay_steps": "1"})
