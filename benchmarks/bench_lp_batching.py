@@ -43,15 +43,11 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 
 
-def _timed(fn: Callable[[], Any], repeat: int) -> tuple[float, Any]:
-    """The first call's time (it includes any once-off work, such as W's vertices) and the
-    result; ``repeat`` calls, the first is reported, the rest only warm nothing up."""
+def _timed(fn: Callable[[], Any]) -> tuple[float, Any]:
+    """One call's time (it includes any once-off work, such as W's vertices) and its result."""
     t0 = time.perf_counter()
     out = fn()
-    first = time.perf_counter() - t0
-    for _ in range(repeat - 1):
-        fn()
-    return first, out
+    return time.perf_counter() - t0, out
 
 
 def _per_row_support(W_A: np.ndarray, W_b: np.ndarray, C: np.ndarray) -> np.ndarray:
@@ -68,7 +64,6 @@ def _per_row_support(W_A: np.ndarray, W_b: np.ndarray, C: np.ndarray) -> np.ndar
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default=str(ROOT / "tests/data/yuan2019_circle_7seg.toml"))
-    ap.add_argument("--repeat", type=int, default=1)
     args = ap.parse_args()
     sc = load_scenario(args.scenario)
     m = load_scenario_machine(sc)
@@ -85,23 +80,22 @@ def main() -> None:
     fresh = LinearSystem(F=s.F, G=s.G, E_a=s.E_a, a_max=s.a_max, E_w=s.E_w, W_A=s.W_A,
                          W_b=s.W_b, U_A=s.U_A, U_b=s.U_b, Y_z=s.Y_z, Y_u=s.Y_u, Y_a=s.Y_a,
                          Y_b=s.Y_b)
-    t_new, h_new = _timed(lambda: fresh.disturbance_tightening(D), args.repeat)
-    t_old, h_old = _timed(lambda: s.W.support(D @ s.E_w), 1)
+    t_new, h_new = _timed(lambda: fresh.disturbance_tightening(D))
+    t_old, h_old = _timed(lambda: s.W.support(D @ s.E_w))
     rows.append({"what": "h_W", "size": f"{D.shape[0]} directions, W {s.W_A.shape}",
                  "now_s": t_new, "before_s": t_old,
                  "max_rel_diff": float(np.max(np.abs(h_new - h_old)
                                               / np.maximum(1.0, np.abs(h_old))))})
 
     blk = np.hstack([beam.A @ s.G, np.ones((beam.A.shape[0], 1))])
-    t_new, M_new = _timed(lambda: _repeat_block(blk, 400), args.repeat)
-    t_old, M_old = _timed(lambda: sp.block_diag([sp.csr_matrix(blk)] * 400, format="csr"),
-                          args.repeat)
+    t_new, M_new = _timed(lambda: _repeat_block(blk, 400))
+    t_old, M_old = _timed(lambda: sp.block_diag([sp.csr_matrix(blk)] * 400, format="csr"))
     rows.append({"what": "block matrix", "size": f"400 x {blk.shape}", "now_s": t_new,
                  "before_s": t_old, "max_rel_diff": float(abs(M_new - M_old).max())})
 
     C = beam.A @ s.E_w
-    t_new, g_new = _timed(lambda: support_function(s.W_A, s.W_b, C), args.repeat)
-    t_old, g_old = _timed(lambda: _per_row_support(s.W_A, s.W_b, C), 1)
+    t_new, g_new = _timed(lambda: support_function(s.W_A, s.W_b, C))
+    t_old, g_old = _timed(lambda: _per_row_support(s.W_A, s.W_b, C))
     rows.append({"what": "step-1 h_W", "size": f"{C.shape[0]} rows", "now_s": t_new,
                  "before_s": t_old, "max_rel_diff": float(np.max(
                      np.abs(g_new - g_old) / np.maximum(1.0, np.abs(g_old))))})

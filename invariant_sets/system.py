@@ -241,7 +241,7 @@ class LinearSystem:
                 try:
                     V = self._W.vertices()
                 except ValueError:
-                    V = np.zeros((0, self.q))
+                    pass  # no verified vertex set: h_W by LP, as for a larger W
             V.setflags(write=False)
             object.__setattr__(self, "_W_vertices", V)
         assert self._W_vertices is not None

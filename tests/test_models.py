@@ -216,8 +216,10 @@ def test_bank_models_vary_with_head_position():
 
 
 def test_the_allocation_keeps_a_rounding_sized_room_so_the_summed_back_bound_stays_in_tolerance():
-    # the budget's terms summed back in another order must not land a rounding above eps: the
-    # ETEL point-to-point with delay filled eps_y and certified 50.000000000000001 um against 50
+    # the budget's terms summed back in another order must not land a rounding above eps (the
+    # ETEL case that did is tests/test_declared_uncertainty.py's), and the room must stay a
+    # rounding's size
+    from mpc_gantry.errors import NotCertifiableError
     from mpc_gantry.models.budget import ROUNDING_ROOM, allocate, certified_bounds
 
     rng = np.random.default_rng(1)
@@ -228,7 +230,7 @@ def test_the_allocation_keeps_a_rounding_sized_room_so_the_summed_back_bound_sta
         intra = (rng.uniform(0, 1e-6), rng.uniform(0, 1e-6))
         try:
             a = allocate(eps_x, eps_y, th, d, L, q, x_abs, intra)
-        except Exception:
+        except NotCertifiableError:
             continue  # a budget with no room for the sets
         b = certified_bounds(a.eps_x_set, th, a.eps_y_set, d, L, q, x_abs, intra)
         assert b.ex <= eps_x and b.ey <= eps_y
