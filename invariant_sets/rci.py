@@ -174,6 +174,7 @@ def rpi_inner(
     facet_cap: int | None = None,
     merge_models: bool = True,
     merge_rel: float = 1e-2,
+    merge_loss: float | None = None,
 ) -> RCIResult:
     """Robust positively invariant set of the closed loop ``u = K z + K_a a`` (an inner RCI set).
 
@@ -218,7 +219,16 @@ def rpi_inner(
         when the tightening is at most ``merge_rel`` times the box width along the row.
     merge_rel : float
         Relative tightening allowed for merging (dimensionless).
+    merge_loss : float, optional
+        A second condition for merging a row: its tightening is at most ``merge_loss`` times
+        what the row already pays for one step of ``a`` and ``W`` (``h_box + h_W + margin``,
+        the smallest over the models). ``merge_rel`` alone measures the tightening against the
+        set's width, which a wide reference coordinate makes large: a tightening of 1 % of a
+        1000 mm/s width can exceed a whole step's disturbance on an input row and empty a set
+        that exists (docs/design-decisions.md §12). Default None (``merge_rel`` alone).
     """
+    if merge_loss is not None and not (np.isfinite(merge_loss) and merge_loss > 0):
+        raise ValueError(f"merge_loss: got {merge_loss!r}; allowed: None or a finite number > 0")
     t0 = time.perf_counter()
     models, n, C = _check_common(systems, S, C)
     Ks, Kas = _closed_loop_gains(models, K, K_a)
@@ -239,7 +249,11 @@ def rpi_inner(
         ctx = P.intersect(C)
         merged = False
         if len(models) > 1 and merge_models:
-            cand_A, cand_b, merged = _merge_model_rows(cand_A, cand_b, ctx, merge_rel)
+            # what each model's row pays for one step of a and W: the loss a merge may add
+            paid = None if merge_loss is None else np.min(
+                np.stack([frontier_b - cb for cb in cand_b]), axis=0)
+            cand_A, cand_b, merged = _merge_model_rows(cand_A, cand_b, ctx, merge_rel,
+                                                       paid, merge_loss)
         info["merged_models"] = merged or info.get("merged_models", False)
         cand = Polytope(np.vstack(cand_A), np.concatenate(cand_b), n=n)
         h = ctx.support(cand.A) if cand.n_facets else np.zeros(0)
@@ -343,7 +357,8 @@ def _closed_loop_predecessors(
 
 
 def _merge_model_rows(
-    cand_A: list[np.ndarray], cand_b: list[np.ndarray], ctx: Polytope, merge_rel: float
+    cand_A: list[np.ndarray], cand_b: list[np.ndarray], ctx: Polytope, merge_rel: float,
+    paid: np.ndarray | None = None, merge_loss: float | None = None,
 ) -> tuple[list[np.ndarray], list[np.ndarray], bool]:
     """One row per frontier row where the models' rows nearly agree: the mean normal, with the
     right-hand side tightened so that it implies every model's row on the bounding box of the
@@ -359,6 +374,8 @@ def _merge_model_rows(
     h_box = box.support(dev.reshape(-1, dev.shape[2])).reshape(dev.shape[:2])
     width = np.abs(n_mean) @ (hi - lo)
     cheap = np.max(h_box, axis=0) <= merge_rel * np.maximum(width, 1e-12)
+    if paid is not None and merge_loss is not None:
+        cheap &= np.max(h_box, axis=0) <= merge_loss * paid
     if not np.any(cheap):
         return cand_A, cand_b, False
     rest = ~cheap

@@ -314,9 +314,13 @@ def _compute_once(
     seed = _inner_seed(problem, active, S, C, first)
     res = seed
     if seed.status != "converged" and algorithm != "max":
+        # no weighting converged: say so, since the message (and its iteration count) is only
+        # the last weighting's
+        tried = "" if problem.gain_design is None else (
+            f"none of the {len(_weightings(first))} witness weightings converged; the last: ")
         raise NotCertifiableError(
             f"{problem.axis}-axis: no inner invariant set for these tolerances "
-            f"({seed.status}: {seed.message})"
+            f"({tried}{seed.status}: {seed.message})"
         )
     if algorithm == "grow" and grow_iterations > 0:
         grown = grow_rci(systems, S, seed, C=C, max_iter=grow_iterations,

@@ -8,7 +8,15 @@ import pytest
 from conftest import beam_gains, head_gains
 from scipy.optimize import linprog
 
-from invariant_sets import LinearSystem, Polytope, grow_rci, max_rci, rpi_inner, verify_rci
+from invariant_sets import (
+    LinearSystem,
+    Polytope,
+    grow_rci,
+    max_rci,
+    rpi_inner,
+    verify_rci,
+    verify_rci_witness,
+)
 from mpc_gantry.testing.standins import beam_axis, head_axis
 
 
@@ -200,6 +208,29 @@ def test_beam_multi_model(beam):
     for sys in models:
         v = _verify(r, sys, S)
         assert v.passed, v.message
+
+
+def test_a_merge_capped_by_what_a_row_pays_keeps_a_set_the_width_relative_merge_empties():
+    """Three head positions over the whole beam at 4.5 m/s²: merging the models' rows by the
+    set's width alone (the reference speed makes it 1000 mm/s wide) tightens the input rows by
+    more than a step of disturbance and empties the set; capping the tightening at half of what
+    the row pays for a and W keeps it, and it is sound (inside the unmerged set, verified for
+    every model). The capped merge keeps near-twin rows, whose vertices floating-point
+    enumeration cannot find: such a set is checked with its witness (LPs only)."""
+    models = [beam_axis(head_pos=x, a_max=4.5)[0] for x in (-0.75, 0.0, 0.75)]
+    _, S, C = beam_axis(a_max=4.5)
+    K, K_a = beam_gains(models[1])
+    width_only = rpi_inner(models, S, C, K=K, K_a=K_a)
+    assert width_only.status == "empty", width_only.message
+    capped = rpi_inner(models, S, C, K=K, K_a=K_a, merge_loss=0.5)
+    assert capped.status == "converged" and capped.rci, capped.message
+    unmerged = rpi_inner(models, S, C, K=K, K_a=K_a, merge_models=False)
+    assert unmerged.rci, unmerged.message
+    assert unmerged.set.contains_polytope(capped.set, tol=1e-6)
+    v = verify_rci_witness(capped.P.A, capped.P.b, models, (K, K_a), C.A, C.b, S.A, S.b)
+    assert v.passed, v.message
+    with pytest.raises(ValueError, match="merge_loss"):
+        rpi_inner(models, S, C, K=K, K_a=K_a, merge_loss=0.0)
 
 
 @pytest.mark.slow
