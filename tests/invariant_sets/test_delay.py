@@ -48,19 +48,26 @@ def test_a_delayed_inner_set_with_the_previewed_input_passes_the_witness_check()
     sys, S, C = head_axis()
     K, K_a = head_gains(sys)
     ds = with_input_delay(sys, (0,))
+    _assert_inner_set_passes_the_witness_check(ds, sys, S, C, delayed_witness(sys, K, K_a, (0,)))
+    # the pending acceleration is a state bounded by its box (with the pending room)
+    _, Pb = pending_rows(sys, (0,))
+    assert np.isclose(np.max(Pb[-2:]), sys.a_max[0] * (1 + 1e-4) + 1e-4)
+
+
+def _assert_inner_set_passes_the_witness_check(ds, sys, S, C, witness):
+    """The delayed system's inner set of ``witness`` on the head stand-in's constraints (with
+    the pending rows) exists and passes the independent witness check."""
     PA, Pb = pending_rows(sys, (0,))
     pad = np.zeros((S.A.shape[0], 2))
     Sd = Polytope(np.vstack([np.hstack([S.A, pad]), PA]), np.concatenate([S.b, Pb]))
     Cd = Polytope(np.hstack([C.A, np.zeros((C.A.shape[0], 2))]), C.b)
-    Kx, Kax = delayed_witness(sys, K, K_a, (0,))
+    Kx, Kax = witness
     res = rpi_inner(ds, Sd, Cd, K=Kx, K_a=Kax)
     assert res.status == "converged"
     P = res.P.minimal(Cd)
     check = verify_rci_witness(np.array(P.A), np.array(P.b), ds, (Kx, Kax), Cd.A, Cd.b,
                                Sd.A, Sd.b)
     assert check.passed, check.message
-    # the pending acceleration is a state bounded by its box (with the pending room)
-    assert np.isclose(np.max(Pb[-2:]), sys.a_max[0] * (1 + 1e-4) + 1e-4)
 
 
 def _exact_reference(sys, ts):
@@ -117,14 +124,5 @@ def test_a_fractional_delay_has_an_inner_set_that_passes_the_witness_check():
     whole, first, rest, S, C = _sub_sample_systems(0.3)
     K, K_a = head_gains(whole)
     ds = with_input_delay(whole, (0,), after_switch=(rest.G, rest.E_a))
-    PA, Pb = pending_rows(whole, (0,))
-    pad = np.zeros((S.A.shape[0], 2))
-    Sd = Polytope(np.vstack([np.hstack([S.A, pad]), PA]), np.concatenate([S.b, Pb]))
-    Cd = Polytope(np.hstack([C.A, np.zeros((C.A.shape[0], 2))]), C.b)
-    Kx, Kax = delayed_witness(whole, K, K_a, (0,), to_switch=(first.F, first.G, first.E_a))
-    res = rpi_inner(ds, Sd, Cd, K=Kx, K_a=Kax)
-    assert res.status == "converged"
-    P = res.P.minimal(Cd)
-    check = verify_rci_witness(np.array(P.A), np.array(P.b), ds, (Kx, Kax), Cd.A, Cd.b,
-                               Sd.A, Sd.b)
-    assert check.passed, check.message
+    witness = delayed_witness(whole, K, K_a, (0,), to_switch=(first.F, first.G, first.E_a))
+    _assert_inner_set_passes_the_witness_check(ds, whole, S, C, witness)
