@@ -27,8 +27,7 @@ import numpy as np
 
 from invariant_sets import LinearSystem, Polytope, lqr_gain, rpi_inner
 from mpc_gantry.fileio import write_json_atomic
-from mpc_gantry.models.budget import allocate
-from mpc_gantry.sets.envelope import encoder_error, intra_sample_excursion, scenario_budget
+from mpc_gantry.sets.envelope import scenario_allocation
 from mpc_gantry.sets.problems import (
     beam_problem_for,
     head_force_bound,
@@ -65,12 +64,7 @@ def _gantry(scale: float) -> Case:
     base = load_scenario_machine(sc).with_uncertainty_overrides(goal)
     machine = base.with_uncertainty(base.uncertainty.scaled(scale), base.uncertainty_table)
     sm = scenario_models(sc, machine)
-    e_meas = encoder_error(machine)
-    budget = scenario_budget(sc, machine, sm)
-    a = sc.feed.a_max
-    intra = intra_sample_excursion(sm, budget, (float(a[0]), float(a[1])))
-    alloc = allocate(sc.tolerance.eps_x, sc.tolerance.eps_y, sc.sets.theta_level, sm.cp.d,
-                     sm.cp.L, 2 * e_meas, sm.x_abs, intra)
+    e_meas, budget, alloc = scenario_allocation(sc, machine, sm)
     pb = beam_problem_for(sc, sm, alloc, head_force_bound(sm.cp, HEAD_SPEED), budget, e_meas)
     gd = pb.gain_design
     assert gd is not None

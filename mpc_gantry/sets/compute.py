@@ -31,11 +31,11 @@ from invariant_sets import (
 )
 from mpc_gantry.errors import InputError, NotCertifiableError
 from mpc_gantry.machine.parameters import Machine
-from mpc_gantry.models.budget import Allocation, CertifiedBounds, allocate, certified_bounds
+from mpc_gantry.models.budget import Allocation, CertifiedBounds, certified_bounds
 from mpc_gantry.models.force_budget import CHANNELS, Envelope, ForceBudget, force_budget
 from mpc_gantry.models.lti import MM_S, UM, SegmentGrid
 
-from .envelope import encoder_error, intra_sample_excursion, scenario_budget, speed_errors
+from .envelope import encoder_error, intra_sample_excursion, scenario_allocation, speed_errors
 from .problems import (
     AxisProblem,
     ScenarioModels,
@@ -545,19 +545,9 @@ def compute_pair(
         raise InputError("n_jobs", n_jobs, "an integer >= 1")
     say = progress or (lambda msg: None)
     st = scenario.sets
-    tol = scenario.tolerance
-    ex = tol.eps_x if eps_x is None else eps_x
-    ey = tol.eps_y if eps_y is None else eps_y
     sm = scenario_models(scenario, machine)
     cp, grid = sm.cp, sm.grid
-    e_meas = encoder_error(machine)
-    # The budget's quantisation argument q/2 becomes the whole reading error q/2 + n_bar.
-    q_eff = 2.0 * e_meas
-    budget = scenario_budget(scenario, machine, sm)
-    # the room the errors need between samples is kept out of the sets' constraints
-    a_ref = scenario.feed.a_max
-    intra = intra_sample_excursion(sm, budget, (float(a_ref[0]), float(a_ref[1])))
-    alloc = allocate(ex, ey, st.theta_level, cp.d, cp.L, q_eff, sm.x_abs, intra)
+    e_meas, budget, alloc = scenario_allocation(scenario, machine, sm, eps_x, eps_y)
     say("head-axis set")
     delay = delay_samples(machine)
     head = compute_axis(head_problem_for(scenario, sm, alloc, budget, e_meas, delay),

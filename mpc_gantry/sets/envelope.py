@@ -13,6 +13,7 @@ import numpy as np
 
 from mpc_gantry.errors import NotCertifiableError
 from mpc_gantry.machine.parameters import Machine
+from mpc_gantry.models.budget import Allocation, allocate
 from mpc_gantry.models.disturbance import measured_residual_set, velocity_error_bound
 from mpc_gantry.models.force_budget import Envelope, ForceBudget, force_budget
 from mpc_gantry.models.lti import MM_S, UM, AxisModel
@@ -32,6 +33,7 @@ __all__ = [
     "encoder_error",
     "head_force_prediction_error",
     "intra_sample_excursion",
+    "scenario_allocation",
     "scenario_budget",
     "speed_errors",
 ]
@@ -240,3 +242,42 @@ def intra_sample_excursion(
              + d * (th_dd * s_th + th_d**2))
     k = env.Ts**2 / 8.0
     return float(k * acc_x), float(k * acc_y)
+
+
+def scenario_allocation(
+    scenario: SetScenario, machine: Machine, sm: ScenarioModels,
+    eps_x: float | None = None, eps_y: float | None = None,
+) -> tuple[float, ForceBudget, Allocation]:
+    """The reading error, the force budget and the sets' constraints of a scenario: what every
+    set computation of it starts from.
+
+    Parameters
+    ----------
+    scenario : SetScenario
+        The scenario (tolerances, ``theta_level``, feed limits for the intra-sample room).
+    machine : Machine
+        The machine with its declared uncertainty.
+    sm : ScenarioModels
+        Models and segment grid.
+    eps_x, eps_y : float, optional
+        Tracking tolerances [m] overriding the scenario's (the tolerance search).
+
+    Returns
+    -------
+    e_meas : float
+        Bound on one encoder reading's error, ``q/2 + n_bar`` [m].
+    budget : ForceBudget
+        The force budget over the a-priori envelope.
+    alloc : Allocation
+        The sets' constraints, the room the errors need between samples kept out of them.
+    """
+    e_meas = encoder_error(machine)
+    budget = scenario_budget(scenario, machine, sm)
+    a_ref = scenario.feed.a_max
+    intra = intra_sample_excursion(sm, budget, (float(a_ref[0]), float(a_ref[1])))
+    tol = scenario.tolerance
+    cp = sm.cp
+    # the budget's quantisation argument q/2 becomes the whole reading error q/2 + n_bar
+    alloc = allocate(tol.eps_x if eps_x is None else eps_x, tol.eps_y if eps_y is None else eps_y,
+                     scenario.sets.theta_level, cp.d, cp.L, 2.0 * e_meas, sm.x_abs, intra)
+    return e_meas, budget, alloc

@@ -21,7 +21,7 @@ import numpy as np
 from invariant_sets import Certificate, CertificateError, chain_successors, read_bank, write_bank
 from mpc_gantry.errors import CacheError, NotCertifiableError
 from mpc_gantry.machine.parameters import Machine, load_machine
-from mpc_gantry.models.budget import Allocation, allocate
+from mpc_gantry.models.budget import Allocation
 from mpc_gantry.models.lti import MM_S, SegmentGrid, SwitchedBank
 
 from .cache import (
@@ -42,7 +42,7 @@ from .compute import (
     compute_segmented_axis,
     pair_evidence,
 )
-from .envelope import encoder_error, intra_sample_excursion, scenario_budget
+from .envelope import scenario_allocation
 from .machine_bank import (
     BankDesign,
     bank_key,
@@ -159,14 +159,7 @@ class _Design:
         self.design, self.machine = design, machine
         self.vs = bank_scenario(design)
         self.sm = scenario_models(self.vs, machine)
-        self.e_meas = encoder_error(machine)
-        self.budget = scenario_budget(self.vs, machine, self.sm)
-        a = design.feed.a_max
-        intra = intra_sample_excursion(self.sm, self.budget, (float(a[0]), float(a[1])))
-        cp = self.sm.cp
-        t = design.tolerance
-        self.alloc = allocate(t.eps_x, t.eps_y, design.theta_level, cp.d, cp.L,
-                              2.0 * self.e_meas, self.sm.x_abs, intra)
+        self.e_meas, self.budget, self.alloc = scenario_allocation(self.vs, machine, self.sm)
         self.delay = delay_samples(machine)
         self.key = bank_key(design, machine)
         self._beam: dict[tuple[float, str], AxisProblem] = {}
