@@ -249,11 +249,10 @@ def rpi_inner(
         ctx = P.intersect(C)
         merged = False
         if len(models) > 1 and merge_models:
-            # what each model's row pays for one step of a and W: the loss a merge may add
-            paid = None if merge_loss is None else np.min(
+            # a merge may cost a row merge_loss of what it pays for one step of a and W
+            cap = None if merge_loss is None else merge_loss * np.min(
                 np.stack([frontier_b - cb for cb in cand_b]), axis=0)
-            cand_A, cand_b, merged = _merge_model_rows(cand_A, cand_b, ctx, merge_rel,
-                                                       paid, merge_loss)
+            cand_A, cand_b, merged = _merge_model_rows(cand_A, cand_b, ctx, merge_rel, cap)
         info["merged_models"] = merged or info.get("merged_models", False)
         cand = Polytope(np.vstack(cand_A), np.concatenate(cand_b), n=n)
         h = ctx.support(cand.A) if cand.n_facets else np.zeros(0)
@@ -358,11 +357,12 @@ def _closed_loop_predecessors(
 
 def _merge_model_rows(
     cand_A: list[np.ndarray], cand_b: list[np.ndarray], ctx: Polytope, merge_rel: float,
-    paid: np.ndarray | None = None, merge_loss: float | None = None,
+    loss_cap: np.ndarray | None = None,
 ) -> tuple[list[np.ndarray], list[np.ndarray], bool]:
     """One row per frontier row where the models' rows nearly agree: the mean normal, with the
     right-hand side tightened so that it implies every model's row on the bounding box of the
-    current set (which contains the final set)."""
+    current set (which contains the final set); with ``loss_cap``, only rows whose tightening is
+    within it (one value per frontier row)."""
     lo, hi = ctx.bounding_box()
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
         return cand_A, cand_b, False
@@ -374,8 +374,8 @@ def _merge_model_rows(
     h_box = box.support(dev.reshape(-1, dev.shape[2])).reshape(dev.shape[:2])
     width = np.abs(n_mean) @ (hi - lo)
     cheap = np.max(h_box, axis=0) <= merge_rel * np.maximum(width, 1e-12)
-    if paid is not None and merge_loss is not None:
-        cheap &= np.max(h_box, axis=0) <= merge_loss * paid
+    if loss_cap is not None:
+        cheap &= np.max(h_box, axis=0) <= loss_cap
     if not np.any(cheap):
         return cand_A, cand_b, False
     rest = ~cheap
