@@ -79,9 +79,11 @@ def with_input_delay(
     G_new, E_new = np.zeros((n, m)), np.zeros((n, nd))
     if after_switch is not None:
         G_new = np.asarray(after_switch[0], float)
-        E_new = np.asarray(after_switch[1], float).reshape(n, nd)
-        if G_new.shape != (n, m):
-            raise ValueError(f"after_switch G_new: got shape {G_new.shape}; allowed: {(n, m)}")
+        E_new = np.asarray(after_switch[1], float)
+        # checked, not reshaped: a reshape would silently accept a transposed matrix
+        for name, M, shape in (("G_new", G_new, (n, m)), ("E_new", E_new, (n, nd))):
+            if M.shape != shape:
+                raise ValueError(f"after_switch {name}: got shape {M.shape}; allowed: {shape}")
     Fx = np.zeros((N, N))
     Fx[:n, :n] = F
     Fx[:n, n:n + m] = G - G_new

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from conftest import head_gains
 
 from invariant_sets import LinearSystem, Polytope, rpi_inner, verify_rci_witness
@@ -126,3 +127,11 @@ def test_a_fractional_delay_has_an_inner_set_that_passes_the_witness_check():
     ds = with_input_delay(whole, (0,), after_switch=(rest.G, rest.E_a))
     witness = delayed_witness(whole, K, K_a, (0,), to_switch=(first.F, first.G, first.E_a))
     _assert_inner_set_passes_the_witness_check(ds, whole, S, C, witness)
+
+
+def test_a_fractional_delay_refuses_split_matrices_of_the_wrong_shape():
+    whole, _, rest, _, _ = _sub_sample_systems(0.3)
+    with pytest.raises(ValueError, match=r"after_switch E_new: got shape \(1, 3\)"):
+        with_input_delay(whole, (0,), after_switch=(rest.G, rest.E_a.T))
+    with pytest.raises(ValueError, match="after_switch G_new"):
+        with_input_delay(whole, (0,), after_switch=(rest.G.T, rest.E_a))
