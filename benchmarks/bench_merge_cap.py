@@ -23,9 +23,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from invariant_sets import LinearSystem, Polytope, lqr_gain, rpi_inner
+from invariant_sets import LinearSystem, Polytope, rpi_inner
 from mpc_gantry.fileio import write_json_atomic
 from mpc_gantry.sets.envelope import scenario_allocation
 from mpc_gantry.sets.problems import (
@@ -34,7 +32,7 @@ from mpc_gantry.sets.problems import (
     scenario_models,
     tracking_gain,
 )
-from mpc_gantry.testing.standins import beam_axis
+from mpc_gantry.testing.standins import beam_axis, beam_gains
 from mpc_gantry.workflows.margin import load_uncertainty_file
 from mpc_gantry.workflows.runs import load_scenario_machine
 from mpc_gantry.workflows.scenario import load_scenario
@@ -53,9 +51,7 @@ Case = tuple[list[LinearSystem], Polytope, Polytope, Any, Any]
 def _standin(a_max: float, i_max: float) -> Case:
     models = [beam_axis(head_pos=x, a_max=a_max, i_max=i_max)[0] for x in (-0.75, 0.0, 0.75)]
     _, S, C = beam_axis(a_max=a_max, i_max=i_max)
-    K = lqr_gain(models[1].F, models[1].G, np.diag([1.0, 1.0, 1e-2, 1e-2, 1e-2]),
-                 np.eye(2) * 1e2, discount=0.999)
-    return models, S, C, K, np.array([[185.0 / 200.0], [185.0 / 200.0]])
+    return (models, S, C, *beam_gains(models[1]))
 
 
 def _gantry(scale: float) -> Case:

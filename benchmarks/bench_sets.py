@@ -23,27 +23,23 @@ import numpy as np
 from invariant_sets import (
     Polytope,
     grow_rci,
-    lqr_gain,
     max_rci,
     rpi_inner,
     verify_rci,
 )
 from invariant_sets.polytope import DeadlineExceeded
 from invariant_sets.tolerances import CERT_MARGIN, REDUNDANCY_TOL
-from mpc_gantry.testing.standins import beam_axis, head_axis
+from mpc_gantry.testing.standins import beam_axis, beam_gains, head_axis, head_gains
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _problems():
     hs, hS, hC = head_axis()
-    hK = lqr_gain(hs.F, hs.G, np.diag([1.0, 1e-2, 1e-2]), np.eye(1) * 1e2, discount=0.999)
     bs, bS, bC = beam_axis()
-    bK = lqr_gain(bs.F, bs.G, np.diag([1.0, 1.0, 1e-2, 1e-2, 1e-2]), np.eye(2) * 1e2,
-                  discount=0.999)
     return {
-        "head (n=3, m=1)": (hs, hS, hC, hK, np.array([[35.0 / 60.0]])),
-        "beam (n=5, m=2)": (bs, bS, bC, bK, np.array([[185.0 / 200.0], [185.0 / 200.0]])),
+        "head (n=3, m=1)": (hs, hS, hC, *head_gains(hs)),
+        "beam (n=5, m=2)": (bs, bS, bC, *beam_gains(bs)),
     }
 
 

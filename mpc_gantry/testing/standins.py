@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 from scipy.linalg import solve_discrete_are
 from scipy.optimize import linprog
 
-from invariant_sets import LinearSystem, Polytope, VerificationResult, verify_rci
+from invariant_sets import LinearSystem, Polytope, VerificationResult, lqr_gain, verify_rci
 from mpc_gantry.control.mpc import AxisMPC, PredictionModel
 from mpc_gantry.control.settings import MPCSettings
 from mpc_gantry.models.lti import zoh as lti_zoh
@@ -47,8 +47,10 @@ __all__ = [
     "TS",
     "Problem",
     "beam_axis",
+    "beam_gains",
     "beam_standin",
     "head_axis",
+    "head_gains",
     "head_standin",
     "invariant_P",
     "zoh",
@@ -244,6 +246,44 @@ def beam_axis(
                           [eps_um, theta_max_urad, np.inf, np.inf, np.inf])
     C = Polytope([[0, 0, 0, 0, 1.0], [0, 0, 0, 0, -1.0]], [v_max_mm_s, v_max_mm_s])
     return sys, S, C
+
+
+def head_gains(sys: LinearSystem) -> tuple[FloatArray, FloatArray]:
+    """The head stand-in's witness: an LQR on its scaled coordinates (weights 1, 1e-2, 1e-2 on
+    the state, 1e2 on the current; discounted by 0.999 for the reference speed's unit mode) and
+    the feedforward ``i = M a / k`` = 35/60 A per m/s² of the default head.
+
+    Parameters
+    ----------
+    sys : LinearSystem
+        A head stand-in (:func:`head_axis`).
+
+    Returns
+    -------
+    K, K_a : ndarray
+        ``u = K z + K_a a`` [A per scaled unit, A s²/m].
+    """
+    K = lqr_gain(sys.F, sys.G, np.diag([1.0, 1e-2, 1e-2]), np.eye(1) * 1e2, discount=0.999)
+    return K, np.array([[35.0 / 60.0]])
+
+
+def beam_gains(sys: LinearSystem) -> tuple[FloatArray, FloatArray]:
+    """The beam stand-in's witness: an LQR (weights 1, 1, 1e-2, 1e-2, 1e-2 on the state, 1e2 on
+    each current; discounted by 0.999) and the feedforward 185/200 A per m/s² on each drive.
+
+    Parameters
+    ----------
+    sys : LinearSystem
+        A beam stand-in (:func:`beam_axis`).
+
+    Returns
+    -------
+    K, K_a : ndarray
+        ``u = K z + K_a a`` [A per scaled unit, A s²/m].
+    """
+    K = lqr_gain(sys.F, sys.G, np.diag([1.0, 1.0, 1e-2, 1e-2, 1e-2]), np.eye(2) * 1e2,
+                 discount=0.999)
+    return K, np.array([[185.0 / 200.0], [185.0 / 200.0]])
 
 
 # ---------------------------------------------------------------------------------------------

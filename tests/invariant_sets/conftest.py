@@ -2,27 +2,12 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
-from invariant_sets import lqr_gain, max_rci, rpi_inner
-from mpc_gantry.testing.standins import beam_axis, head_axis
+from invariant_sets import max_rci, rpi_inner
+from mpc_gantry.testing.standins import beam_axis, beam_gains, head_axis, head_gains
 
-HEAD_Q = np.diag([1.0, 1e-2, 1e-2])
-BEAM_Q = np.diag([1.0, 1.0, 1e-2, 1e-2, 1e-2])
-
-
-def head_gains(sys):
-    K = lqr_gain(sys.F, sys.G, HEAD_Q, np.eye(1) * 1e2, discount=0.999)
-    # feedforward i = M a / k (SI), a in m/s², i in A
-    K_a = np.array([[35.0 / 60.0]])
-    return K, K_a
-
-
-def beam_gains(sys):
-    K = lqr_gain(sys.F, sys.G, BEAM_Q, np.eye(2) * 1e2, discount=0.999)
-    K_a = np.array([[185.0 / 200.0], [185.0 / 200.0]])
-    return K, K_a
+__all__ = ["beam_gains", "head_gains"]
 
 
 @pytest.fixture(scope="session")
