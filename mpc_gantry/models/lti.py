@@ -59,6 +59,7 @@ __all__ = [
     "build_head_model",
     "beam_continuous",
     "build_beam_model",
+    "rediscretised",
     "SegmentGrid",
     "SwitchedBank",
     "head_state",
@@ -230,6 +231,10 @@ def build_head_model(cp: ControlParams, Ts: float) -> AxisModel:
     Ac = np.array([[0.0, 1.0], [0.0, -cp.bx / cp.Me]])
     Bc = np.array([[0.0], [cp.kx / cp.Me]])
     Bc_w = np.array([[0.0], [1.0]])
+    return _head_discrete(Ac, Bc, Bc_w, Ts)
+
+
+def _head_discrete(Ac: np.ndarray, Bc: np.ndarray, Bc_w: np.ndarray, Ts: float) -> AxisModel:
     Ad_si, Bd_si = zoh(Ac, Bc, Ts)
     _, Ed_si = zoh(Ac, Bc_w, Ts)
     s = np.array([UM, MM_S])
@@ -348,6 +353,11 @@ def build_beam_model(cp: ControlParams, x_bar_m: float, Ts: float) -> AxisModel:
     Ts = check_number("Ts", Ts, unit="s", low=0.0, low_open=True)
     x_bar_m = check_number("x_bar_m", x_bar_m, unit="m")
     Ac, Bc, Bc_known, Bc_w = beam_continuous(cp, x_bar_m)
+    return _beam_discrete(Ac, Bc, Bc_known, Bc_w, float(x_bar_m), Ts)
+
+
+def _beam_discrete(Ac: np.ndarray, Bc: np.ndarray, Bc_known: np.ndarray, Bc_w: np.ndarray,
+                   x_bar_m: float, Ts: float) -> AxisModel:
     Ad_si, BB = zoh(Ac, np.hstack([Bc, Bc_known]), Ts)
     Bd_si, Bk_si = BB[:, :2], BB[:, 2:]
     _, Ed_si = zoh(Ac, Bc_w, Ts)
@@ -411,6 +421,29 @@ def build_beam_model(cp: ControlParams, x_bar_m: float, Ts: float) -> AxisModel:
         residual_names=("r_y_N", "r_y_dot_N", "r_theta", "r_theta_dot"),
         residual_units=("um", "mm/s", "urad", "mrad/s"),
     )
+
+
+def rediscretised(model: AxisModel, Ts: float) -> AxisModel:
+    """The same continuous model discretised at another period (the pieces of a sample that a
+    fractional computation delay splits; docs/theory.md §8.6).
+
+    Parameters
+    ----------
+    model : AxisModel
+        A head or beam model.
+    Ts : float
+        The new period [s].
+
+    Returns
+    -------
+    AxisModel
+        Built from ``model``'s continuous matrices exactly as the builders build it.
+    """
+    Ts = check_number("Ts", Ts, unit="s", low=0.0, low_open=True)
+    if model.axis == "x":
+        return _head_discrete(model.Ac, model.Bc, model.Bc_w, Ts)
+    assert model.x_bar_m is not None
+    return _beam_discrete(model.Ac, model.Bc, model.Bc_known, model.Bc_w, model.x_bar_m, Ts)
 
 
 @dataclass(frozen=True)
