@@ -95,6 +95,10 @@ class Envelope:
     f_x_prediction_error : float
         With one sample of delay the beam's known head force is predicted one sample ahead from
         the head's measured state; the bound on the prediction's error [N] (0 without delay).
+    hold_samples : float
+        How long after the head speed it uses was measured the known head force acts, at most
+        [samples]: 1, or ``1 + f`` with a fractional delay ``f`` (the force fixed at ``k`` acts
+        until ``k + 1 + f``; docs/theory.md §8.6).
     source : str
         Where the envelope comes from ("constraint box", "computed sets").
     """
@@ -109,12 +113,15 @@ class Envelope:
     Ts: float
     x_dot_error: float = 0.0
     f_x_prediction_error: float = 0.0
+    hold_samples: float = 1.0
     source: str = "constraint box"
 
     def __post_init__(self) -> None:
         for name in ("x_abs", "half_segment", "x_dot", "y_dot", "theta", "theta_dot",
                      "d_theta_ddot", "x_dot_error", "f_x_prediction_error"):
             check_number(f"envelope.{name}", getattr(self, name), low=0.0)
+        check_number("envelope.hold_samples", self.hold_samples, low=1.0, high=2.0,
+                     unit="samples")
         check_number("envelope.Ts", self.Ts, low=0.0, low_open=True, unit="s")
 
 
@@ -302,7 +309,8 @@ def _beam_terms(cp: ControlParams, unc: Uncertainty, box: dict[str, tuple[float,
         ("segment mismatch 2 Me x_m |x_m - x_bar_m| theta_ddot",
          2 * me_hi * env.x_abs * env.half_segment * thdd, "head range; segment width"),
         ("held head force over the sample d bx x_ddot Ts", d * _hi(box, cp, "bx") * x_ddot
-         * env.Ts, "head viscous friction; head drive authority"),
+         * env.Ts * env.hold_samples, "head viscous friction; head drive authority"
+         + ("" if env.hold_samples == 1.0 else "; held (1 + f) Ts: fractional delay")),
         ("head force from the rebuilt head speed d bx |v_hat - v|", d * cp.bx * env.x_dot_error,
          "encoder error bound; head W (velocity rebuilt from two readings)"),
         ("head force predicted one sample ahead (delay) d bx |r_v|",

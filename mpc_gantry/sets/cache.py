@@ -48,6 +48,7 @@ from .problems import (
     AxisProblem,
     SetScenario,
     beam_problem_for,
+    delay_fraction,
     delay_samples,
     design_inputs,
     design_key,
@@ -372,10 +373,10 @@ def _pair_from(directory: str | Path, scenario: SetScenario, machine: Machine,
     alloc = Allocation(**meta["allocation"])
     budget = scenario_budget(scenario, machine, sm)
     e_meas = encoder_error(machine)
-    delay = delay_samples(machine)
-    hp = head_problem_for(scenario, sm, alloc, budget, e_meas, delay)
+    delay, frac = delay_samples(machine), delay_fraction(machine)
+    hp = head_problem_for(scenario, sm, alloc, budget, e_meas, delay, frac)
     bp = beam_problem_for(scenario, sm, alloc, meta["beam"]["info"]["f_bar_N"], budget, e_meas,
-                          delay)
+                          delay, fraction=frac)
     head = _stored_axis(directory, hp, meta["head"], certs)
     beam = (_repaired_segments(directory, bp, meta["beam"], certs) if repair
             else _stored_axis(directory, bp, meta["beam"], certs))

@@ -41,6 +41,7 @@ from .problems import (
     ScenarioModels,
     SetScenario,
     beam_problem_for,
+    delay_fraction,
     delay_samples,
     design_key,
     head_force_bound,
@@ -549,12 +550,12 @@ def compute_pair(
     cp, grid = sm.cp, sm.grid
     e_meas, budget, alloc = scenario_allocation(scenario, machine, sm, eps_x, eps_y)
     say("head-axis set")
-    delay = delay_samples(machine)
-    head = compute_axis(head_problem_for(scenario, sm, alloc, budget, e_meas, delay),
+    delay, frac = delay_samples(machine), delay_fraction(machine)
+    head = compute_axis(head_problem_for(scenario, sm, alloc, budget, e_meas, delay, frac),
                         st.algorithm, st.grow_iterations, verify_sets)
     f_bar = head_force_bound(cp, head.extents["x_dot_m"] * MM_S)
     say(f"beam-axes set ({grid.count} segment models)")
-    bp = beam_problem_for(scenario, sm, alloc, f_bar, budget, e_meas, delay)
+    bp = beam_problem_for(scenario, sm, alloc, f_bar, budget, e_meas, delay, fraction=frac)
     try:
         beam = compute_axis(bp, st.algorithm, st.grow_iterations, verify_sets)
     except NotCertifiableError as exc:
@@ -611,7 +612,8 @@ def pair_evidence(machine: Machine, sm: ScenarioModels, budget: ForceBudget, hea
         q=2.0 * encoder_error(machine),
         x_abs_max=sm.x_abs,
         intra_sample=intra_sample_excursion(
-            sm, budget, (float(head.problem.info["a_max"]), float(beam.problem.info["a_max"]))
+            sm, budget, (float(head.problem.info["a_max"]), float(beam.problem.info["a_max"])),
+            delay_fraction(machine),
         ),
     )
     return consistency, bounds
@@ -683,6 +685,7 @@ def set_envelope(used: Envelope, head: AxisSet, beam: AxisSet, e_theta: float,
         Ts=used.Ts,
         x_dot_error=ex,
         f_x_prediction_error=used.f_x_prediction_error,
+        hold_samples=used.hold_samples,
         source="the computed sets' extents",
     )
 

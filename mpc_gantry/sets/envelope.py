@@ -23,6 +23,7 @@ from .problems import (
     THETA_DOT_CAP,
     ScenarioModels,
     SetScenario,
+    delay_fraction,
     delay_samples,
     head_force_bound,
 )
@@ -47,6 +48,7 @@ def encoder_error(machine: Machine) -> float:
 def apriori_envelope(
     scenario: SetScenario, sm: ScenarioModels, e_meas: float,
     speed_errors: tuple[float, float, float] = (0.0, 0.0, 0.0), f_x_prediction_error: float = 0.0,
+    hold_samples: float = 1.0,
 ) -> Envelope:
     """The operating envelope the state constraints of the sets impose (sound a priori: a set
     lies inside its constraints, so its extents never exceed these).
@@ -64,6 +66,8 @@ def apriori_envelope(
         [rad/s]: the sets hold the rebuilt speeds, the budget needs the true ones.
     f_x_prediction_error : float
         Bound on the error of the head force predicted one sample ahead [N] (delay only).
+    hold_samples : float
+        How long the known head force is held after its speed was measured [samples].
     """
     st = scenario.sets
     v_x, v_y = scenario.feed.v_max
@@ -86,6 +90,7 @@ def apriori_envelope(
         Ts=scenario.Ts,
         x_dot_error=ex,
         f_x_prediction_error=f_x_prediction_error,
+        hold_samples=hold_samples,
         source="the sets' state constraints",
     )
 
@@ -166,11 +171,15 @@ def scenario_budget(scenario: SetScenario, machine: Machine, sm: ScenarioModels)
     errs = (0.0, 0.0, 0.0)
     f_err = 0.0
     delay = delay_samples(machine)
+    # a fraction f: the head force the beam sees is fixed from the speed measured at k and acts
+    # until k + 1 + f, and nothing is predicted (theory §8.6)
+    fraction = delay_fraction(machine)
+    hold = 1.0 + fraction
     for _ in range(50):
-        env = apriori_envelope(scenario, sm, e_meas, errs, f_err)
+        env = apriori_envelope(scenario, sm, e_meas, errs, f_err, hold)
         budget = force_budget(sm.cp, machine.uncertainty, env, scenario.sets.safety_factor)
         need = speed_errors(sm, budget, e_meas)
-        f_need = head_force_prediction_error(sm, budget, e_meas) if delay else 0.0
+        f_need = head_force_prediction_error(sm, budget, e_meas) if delay and not fraction else 0.0
         if all(n <= a for n, a in zip(need, errs, strict=True)) and f_need <= f_err:
             return budget
         f_err = max(f_err, f_need * (1.0 + SPEED_ERROR_ROUNDING))
@@ -197,7 +206,7 @@ def _row_bound(model: AxisModel, row: int, xi_env: np.ndarray, u_max: np.ndarray
 
 
 def intra_sample_excursion(
-    sm: ScenarioModels, budget: ForceBudget, a_ref: tuple[float, float]
+    sm: ScenarioModels, budget: ForceBudget, a_ref: tuple[float, float], fraction: float = 0.0,
 ) -> tuple[float, float]:
     """How far the tool-point errors can move past their sampled bounds between two samples [m].
 
@@ -218,6 +227,10 @@ def intra_sample_excursion(
         The budget the sets' W comes from, with its envelope.
     a_ref : (float, float)
         Bounds on the reference accelerations of the head and beam axes [m/s^2].
+    fraction : float
+        A fractional computation delay [samples]: the models then track the reference run
+        ``f Ts`` late, sampled on the path's chords (theory §8.6), which lie within
+        ``a_ref Ts^2 / 8`` of the path per axis; that chord term is added.
 
     Returns
     -------
@@ -241,6 +254,9 @@ def intra_sample_excursion(
     acc_y = (a_ref[1] + y_dd + x_dd * s_th + 2 * env.x_dot * th_d + x_abs * (th_dd + th_d**2 * s_th)
              + d * (th_dd * s_th + th_d**2))
     k = env.Ts**2 / 8.0
+    if fraction > 0:
+        acc_x += a_ref[0]
+        acc_y += a_ref[1]
     return float(k * acc_x), float(k * acc_y)
 
 
@@ -274,7 +290,8 @@ def scenario_allocation(
     e_meas = encoder_error(machine)
     budget = scenario_budget(scenario, machine, sm)
     a_ref = scenario.feed.a_max
-    intra = intra_sample_excursion(sm, budget, (float(a_ref[0]), float(a_ref[1])))
+    intra = intra_sample_excursion(sm, budget, (float(a_ref[0]), float(a_ref[1])),
+                                   delay_fraction(machine))
     tol = scenario.tolerance
     cp = sm.cp
     # the budget's quantisation argument q/2 becomes the whole reading error q/2 + n_bar

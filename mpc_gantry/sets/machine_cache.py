@@ -55,6 +55,7 @@ from .problems import (
     AxisProblem,
     ScenarioModels,
     beam_problem_for,
+    delay_fraction,
     delay_samples,
     design_key,
     head_force_bound,
@@ -161,12 +162,13 @@ class _Design:
         self.sm = scenario_models(self.vs, machine)
         self.e_meas, self.budget, self.alloc = scenario_allocation(self.vs, machine, self.sm)
         self.delay = delay_samples(machine)
+        self.fraction = delay_fraction(machine)
         self.key = bank_key(design, machine)
         self._beam: dict[tuple[float, str], AxisProblem] = {}
 
     def head_problem(self, alloc: Allocation | None = None) -> AxisProblem:
         return head_problem_for(self.vs, self.sm, alloc or self.alloc, self.budget, self.e_meas,
-                                self.delay)
+                                self.delay, self.fraction)
 
     def beam_problem(self, f_bar: float, run: Run, alloc: Allocation | None = None
                      ) -> AxisProblem:
@@ -174,7 +176,8 @@ class _Design:
         key = (float(f_bar), repr(al))
         if key not in self._beam:
             self._beam = {key: beam_problem_for(self.vs, self.sm, al, f_bar, self.budget,
-                                                self.e_meas, self.delay, previous="neighbours")}
+                                                self.e_meas, self.delay, previous="neighbours",
+                                                fraction=self.fraction)}
         return _slice_problem(self._beam[key], run)
 
     def models_of(self, run: Run) -> ScenarioModels:
