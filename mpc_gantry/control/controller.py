@@ -10,6 +10,12 @@ for: above 1 the guarantee does not cover that step.
 Encoders only: the controller reads positions, and rebuilds velocities from the last two readings
 and the inputs it sent (:class:`~mpc_gantry.control.estimation.DeadbeatVelocity`); the sets hold
 this measured state and W bounds its residual (docs/theory.md §5.5).
+
+A fractional computation delay ``f`` (the input chosen at ``k`` acts from ``k + f``; theory §8.6):
+the controller tracks the reference run ``f Ts`` late (sampled on the path's chords, so that its
+acceleration steps where the input does), the pending input and reference acceleration are
+states as with a whole sample, and the known effect of a step is the pending input's share of the
+ZOH integral plus the new one's.
 """
 
 from __future__ import annotations
@@ -24,7 +30,7 @@ from mpc_gantry.control.mpc import AxisMPC, PredictionModel
 from mpc_gantry.control.safety import MixedConstraints
 from mpc_gantry.control.settings import MPCSettings
 from mpc_gantry.machine.parameters import Machine
-from mpc_gantry.models.lti import MM_S, UM, beam_state, head_state
+from mpc_gantry.models.lti import MM_S, UM, beam_state, head_state, rediscretised
 from mpc_gantry.motion.reference import Trajectory
 from mpc_gantry.sets.compute import AxisSet, SetPair
 from mpc_gantry.sets.switching import handover_target
@@ -110,6 +116,13 @@ class BoundedErrorMPC:
         # Weights: Q in 1/m^2 on errors in um -> Q * um^2; R in 1/A^2 unchanged. The tracked
         # output is the position error, the first coordinate (delay states come after the model's)
         self.delay = pair.head.problem.delay
+        self.fraction = pair.head.problem.delay_fraction
+        if (pair.beam.problem.delay, pair.beam.problem.delay_fraction) != (self.delay,
+                                                                           self.fraction):
+            raise ValueError("pair: the head and beam sets model different computation delays")
+        # the preview index of what the input chosen now meets: the next sample with a whole
+        # sample of delay; this one with a fraction (it acts within this sample)
+        self._lead = self.delay if self.fraction == 0 else 0
         hx = np.eye(1, pair.head.problem.n)
         hy = np.eye(1, pair.beam.problem.n)
         # Condensed QP (inputs only): on the real bank it solved 2-3x faster than the sparse form
@@ -154,6 +167,14 @@ class BoundedErrorMPC:
         self._pend_x = 0.0
         self._pend_y = np.zeros(2)
         self._f_pend = 0.0
+        # with a fraction: the new inputs' share of each step's ZOH integral (the pending
+        # inputs act with the rest), per model
+        self._late_x = self._late_y = None
+        if self.fraction:
+            Ts = h.problem.models[0].Ts
+            self._late_x = rediscretised(h.problem.models[0], (1.0 - self.fraction) * Ts)
+            self._late_y = [rediscretised(m, (1.0 - self.fraction) * Ts)
+                            for m in b.problem.models]
 
     def reset(self, traj: Trajectory, machine: Machine) -> None:
         """Prepare for a run along ``traj``.
@@ -173,14 +194,26 @@ class BoundedErrorMPC:
         pad = self.N + 1
         self.a_x = np.concatenate([traj.a[:, 0], np.zeros(pad)])
         self.a_y = np.concatenate([traj.a[:, 1], np.zeros(pad)])
+        p_tr, v_tr = traj.p, traj.v
+        if self.fraction:
+            # the reference run f Ts late: p'_k = (1 - f) p_k + f p_(k-1), the same for the
+            # speed, with p_(-1) = p_0 - Ts v_0 (no acceleration before the start); it obeys the
+            # models' reference recursion with the acceleration a_(k-1) until the switch and
+            # a_k after it (theory §8.6)
+            f, Ts = self.fraction, traj.Ts
+            p_prev = np.vstack([traj.p[:1] - Ts * traj.v[:1], traj.p[:-1]])
+            v_prev = np.vstack([traj.v[:1], traj.v[:-1]])
+            p_tr = (1.0 - f) * traj.p + f * p_prev
+            v_tr = (1.0 - f) * traj.v + f * v_prev
+        self._p_tr, self._v_tr = p_tr, v_tr
         self._last = None
         self._next_k = None
         self._pend_x, self._pend_y, self._f_pend = 0.0, np.zeros(2), 0.0
         self.K = K
         # reference states in the measured-state coordinates (scaled), at rest after the end
         ext = self.N + 2
-        p_ref = np.vstack([traj.p, np.repeat(traj.p[-1:], ext, axis=0)])
-        v_ref = np.vstack([traj.v, np.zeros((ext, 2))])
+        p_ref = np.vstack([p_tr, np.repeat(p_tr[-1:], ext, axis=0)])
+        v_ref = np.vstack([v_tr, np.zeros((ext, 2))])
         self._ref_x = np.column_stack([p_ref[:, 0] / UM, v_ref[:, 0] / MM_S])
         zeros = np.zeros(p_ref.shape[0])
         self._ref_y = np.column_stack([p_ref[:, 1] / UM, v_ref[:, 1] / MM_S, zeros, zeros])
@@ -188,13 +221,20 @@ class BoundedErrorMPC:
         step_x = self._ref_x[1:] - self._ref_x[:-1] @ mx.Ad.T
         self._ff_x = step_x @ self._pinv_x.T
 
+    @property
+    def tracked_reference(self) -> np.ndarray:
+        """The reference positions the sets' errors are measured against [m], shape
+        ``(K + 1, 2)``: the trajectory's, or with a fractional delay the one run ``f Ts`` late
+        (theory §8.6); set by :meth:`reset`."""
+        return np.array(self._p_tr)
+
     def _beam_target(self, k: int, seg: int, f_prev: np.ndarray) -> np.ndarray:
         """Feedforward inputs of the beam over the horizon [A], shape (N, 2).
 
         Plan entry i acts during step ``k + i + delay`` with the head force the beam model is
         given for that step (``f_prev[i]``) [N].
         """
-        j = k + self.delay
+        j = k + self._lead
         my = self.pair.beam.problem.models[seg]
         ref = self._ref_y[j : j + self.N + 1]
         step_y = ref[1:] - ref[:-1] @ my.Ad.T - np.outer(f_prev, my.Bd_known[:, 0])
@@ -212,12 +252,14 @@ class BoundedErrorMPC:
         budget term.
         """
         cp, N = self.cp, self.N
-        if self.delay:
+        if self.delay and not self.fraction:
             mx = self.pair.head.problem.models[0]
             xi_next = mx.Ad @ xi_x + mx.Bd @ np.array([self._pend_x])
             f0 = cp.kx * ix - cp.bx * float(xi_next[1]) * MM_S
             shift = 1
         else:
+            # no delay, or a fraction: the force fixed now acts from within this sample, with
+            # the speed measured now (its change until k + 1 + f is a budget term)
             f0 = cp.kx * ix - cp.bx * x_dot
             shift = 0
         # the preview from the head plan (held at f0 where the plan is unavailable)
@@ -254,17 +296,22 @@ class BoundedErrorMPC:
             Measurements at step ``fb.k`` (SI units).
         """
         k = fb.k
-        cp, traj, N = self.cp, self.traj, self.N
-        xd, yd = traj.p[k]
-        vx, vy = traj.v[k]
+        cp, N = self.cp, self.N
+        xd, yd = self._p_tr[k]
+        vx, vy = self._v_tr[k]
         xi_x, xi_y = self._measured_states(fb)
         x_dot = float(xi_x[1]) * MM_S
         zx = head_state(xd, vx, fb.x_m, x_dot)
         # with delay the reference acceleration acting now is a state and the known input is
         # the previewed one of the next sample, which the input chosen now meets (theory §8.5)
-        d = self.delay
-        if d:
-            zx = np.append(zx, [self._pend_x, self.a_x[k]])
+        d = self._lead
+        # the pending reference acceleration: a(k) acting over this whole sample (one sample of
+        # delay), or a(k - 1) acting until the switch (a fraction)
+        a_pend = k if self.fraction == 0 else k - 1
+        ax_p = float(self.a_x[a_pend]) if a_pend >= 0 else 0.0
+        ay_p = float(self.a_y[a_pend]) if a_pend >= 0 else 0.0
+        if self.delay:
+            zx = np.append(zx, [self._pend_x, ax_p])
         seg = self.grid.segment_of(fb.x_m)
         tx = self._ff_x[k + d : k + d + N] if self.feedforward else None
         rx = self.mpc_x.step(zx, self.a_x[k + d : k + d + N], u_target=tx)
@@ -274,8 +321,8 @@ class BoundedErrorMPC:
         ty = self._beam_target(k, seg, f_prev) if self.feedforward else None
         zy = beam_state(yd, vy, fb.y_N, float(xi_y[1]) * MM_S, fb.theta, float(xi_y[3]) * MM_S,
                         cp.d)
-        if d:
-            zy = np.concatenate([zy, self._pend_y, [self.a_y[k], self._f_pend]])
+        if self.delay:
+            zy = np.concatenate([zy, self._pend_y, [ay_p, self._f_pend]])
         ry = self.mpc_y.step(zy, a_prev_y, segment=seg, u_target=ty)
         u = np.array([ix, float(ry.u[0]), float(ry.u[1])])
         events: list[str] = []
@@ -337,6 +384,11 @@ class BoundedErrorMPC:
             ix_a, iy_a, f_a = ix, iy, f0
         g_x = mx.Bd @ np.array([ix_a])
         g_y = my.Bd @ iy_a + my.Bd_known[:, 0] * f_a
+        if self._late_x is not None and self._late_y is not None:
+            # the pending inputs acted until the switch, the new ones after it
+            lx, ly = self._late_x, self._late_y[seg]
+            g_x = g_x + lx.Bd @ (np.array([ix]) - ix_a)
+            g_y = g_y + ly.Bd @ (iy - iy_a) + ly.Bd_known[:, 0] * (f0 - f_a)
         r_x = self.est_x.advance(mx, self._head_reading(fb_next), g_x) - mx.Ad @ xi_x - g_x
         r_y = self.est_y.advance(my, self._beam_reading(fb_next), g_y) - my.Ad @ xi_y - g_y
         self._next_k = fb_next.k

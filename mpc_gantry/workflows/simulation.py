@@ -227,7 +227,9 @@ def simulate(
                     logs.setdefault(key, []).append(val)
         if progress is not None and (k % 500 == 0 or k == K - 1):
             progress(k + 1, K)
-    p_ref = np.asarray(traj.p)
+    # the errors against the reference the controller tracks: the trajectory's, or (a
+    # controller for a fractional delay) the one it tracks late on the path's chords
+    p_ref = np.asarray(getattr(controller, "tracked_reference", traj.p), float)
     e_x = p_ref[:, 0] - tool[:, 0]
     e_y = p_ref[:, 1] - tool[:, 1]
     contour = np.asarray(traj.path.distance(tool), float)
