@@ -332,6 +332,7 @@ def sample_runs(scenario: Scenario, machine: Machine, settings: CampaignSettings
             noise_bound = declared.noise_bound_m
             noise = 0.0
             delay = int(declared.delay.samples)
+            fraction = float(declared.delay.fraction)
         else:
             for g in ("mass", "friction", "stiffness", "force_constant"):
                 r = getattr(var, g)
@@ -339,6 +340,7 @@ def sample_runs(scenario: Scenario, machine: Machine, settings: CampaignSettings
                     factors[name] = float(rng.uniform(1.0 - r, 1.0 + r)) if r > 0 else 1.0
             noise = float(rng.uniform(*var.noise_std_m))
             delay = int(rng.integers(var.input_delay_steps[0], var.input_delay_steps[1] + 1))
+            fraction = 0.0
         kind = var.paths[int(rng.integers(len(var.paths)))]
         params = sample_path_params(kind, rng, env)
         feed = float(rng.uniform(*var.feed_fraction) * env["v_path_mps"])
@@ -347,7 +349,7 @@ def sample_runs(scenario: Scenario, machine: Machine, settings: CampaignSettings
                              quantise=quant, input_delay_steps=delay, path_kind=kind,
                              path_params=params, feed_mps=feed,
                              fault=settings.faults.get(i, Fault()), noise_bound_m=noise_bound,
-                             drive_forces=forces))
+                             drive_forces=forces, input_delay_fraction=fraction))
     return specs
 
 

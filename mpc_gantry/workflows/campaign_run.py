@@ -125,6 +125,9 @@ class RunSpec:
     drive_forces : tuple of dict
         The run's detents and constant drive forces (fields of
         :class:`~mpc_gantry.machine.plant.DriveForce`).
+    input_delay_fraction : float
+        A further fraction of a sample of input delay [samples] (the declared one in a
+        declared campaign).
     """
 
     index: int
@@ -139,6 +142,7 @@ class RunSpec:
     fault: Fault = field(default_factory=Fault)
     noise_bound_m: float = 0.0
     drive_forces: tuple[dict[str, Any], ...] = ()
+    input_delay_fraction: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data (JSON)."""
@@ -435,7 +439,8 @@ def _run_one(spec: RunSpec, scenario: Scenario, bank_dir: str,
     plant_machine = perturbed_machine(machine, spec.factors)
     plant = build_plant(scenario, plant_machine, draw=False,
                         quantise=spec.quantise, noise_std_m=spec.noise_std_m,
-                        input_delay_steps=spec.input_delay_steps, seed=spec.seed,
+                        input_delay_steps=spec.input_delay_steps,
+                        input_delay_fraction=spec.input_delay_fraction, seed=spec.seed,
                         noise_bound_m=spec.noise_bound_m,
                         drive_forces=tuple(DriveForce(**d) for d in spec.drive_forces))
     f = spec.fault

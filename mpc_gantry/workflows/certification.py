@@ -245,20 +245,20 @@ class Certification:
             "envelope of the sets' state constraints",
             "the controller reads encoder positions only and rebuilds velocities from two "
             "readings and the inputs it sent; the machine is at rest when the run starts",
-            f"the input computed from sample k acts from sample k + {unc.delay.samples} (the "
-            "declared computation delay, modelled exactly: pending inputs are states)",
+            f"the input computed from sample k acts from sample k + {unc.delay.total:g} (the "
+            "declared computation delay, modelled exactly: pending inputs are states)"
+            + ("; the reference is tracked f Ts late, on the path's chords (within "
+               "a Ts^2/8 of the path, included in the bounds below)"
+               if unc.delay.fraction > 0 else ""),
             "between samples the errors move by at most Ts^2/8 times their largest "
             f"acceleration ({self.pair.bounds.intra_x * 1e6:.3g} um head axis, "
             f"{self.pair.bounds.intra_y * 1e6:.3g} um beam axis; included in the bounds)",
         ]
         not_covered = [
             "forces or parameter errors beyond the declared uncertainty",
-            "a computation delay other than the declared whole samples (0 or 1; a fraction is "
-            "not modelled)",
+            f"a computation delay other than the declared {unc.delay.total:g} samples (a "
+            "computation that sometimes ends later voids the certificate for that step)",
         ]
-        if unc.delay.fraction > 0:
-            not_covered.insert(0, f"the declared fractional delay of {unc.delay.fraction:g} "
-                                  "samples: not modelled by this version")
         return {"assumes": assumes, "does_not_cover": not_covered}
 
 
@@ -399,16 +399,12 @@ def _judge_delay(machine: Machine, pair: SetPair, plant: int, plant_fraction: fl
                  check: Callable[[bool, str, str], None]) -> None:
     """The declared computation delay must be what the sets model and what the plant has."""
     delay = machine.uncertainty.delay
-    modelled = {pair.head.problem.delay, pair.beam.problem.delay}
-    check(delay.fraction == 0.0,
-          "no fractional computation delay declared",
-          f"the machine declares a fractional delay of {delay.fraction:g} samples, which this "
-          "version does not model: the certificate cannot cover it")
-    check(modelled == {delay.samples},
-          f"the sets model the declared computation delay of {delay.samples} samples"
-          if delay.samples else "no computation delay declared",
+    modelled = {pair.head.problem.modelled_delay, pair.beam.problem.modelled_delay}
+    check(modelled == {delay.total},
+          f"the sets model the declared computation delay of {delay.total:g} samples"
+          if delay.total else "no computation delay declared",
           f"the sets model a delay of {sorted(modelled)} samples, the machine declares "
-          f"{delay.samples}")
+          f"{delay.total:g}")
     simulated = plant + plant_fraction
     check(simulated == delay.total,
           f"the simulated plant's input delay ({simulated:g} samples) is the declared one",

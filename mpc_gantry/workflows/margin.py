@@ -97,8 +97,9 @@ def robustness_margin(
     InputError
         Nothing declared to scale, or a bad ``rel_tol``/``lambda_max``.
     NotCertifiableError
-        A declared fractional computation delay (not modelled by this version). A whole
-        sample of delay is modelled in every trial and is not scaled (it is structural).
+        A declared delay the sets do not model (a whole sample plus a fraction). The declared
+        delay, whole or fractional, is modelled in every trial and is not scaled (it is
+        structural).
     """
     from mpc_gantry.sets import compute_pair
     from mpc_gantry.sets.envelope import scenario_budget
@@ -112,10 +113,9 @@ def robustness_margin(
     if not (unc.parameters or unc.detents or unc.forces or unc.noise_bound_m > 0):
         raise InputError("uncertainty", {}, "a declared uncertainty to scale (the machine "
                          "declares none: its margin is unbounded)", sc.source_file or None)
-    if unc.delay.fraction > 0:
-        raise NotCertifiableError(
-            f"{sc.name}: the declared fractional computation delay ({unc.delay.fraction:g} "
-            "samples) is not modelled by this version; no margin can be certified")
+    from mpc_gantry.sets.problems import delay_fraction
+
+    delay_fraction(machine)  # refuses a whole sample plus a fraction before any trial
     say = progress or (lambda msg: None)
     n = 0
 
