@@ -148,6 +148,7 @@ def _slice_problem(pb: AxisProblem, run: Run) -> AxisProblem:
         pb, models=pb.models[i:j], systems=pb.systems[i:j], residuals=pb.residuals[i:j],
         segment_S=pb.segment_S[i:j],
         base_systems=pb.base_systems[i:j] if pb.base_systems else (),
+        switch_systems=pb.switch_systems[i:j] if pb.switch_systems else (),
         gain_design=None if gd is None else dataclasses.replace(
             gd, model_index=min(max(gd.model_index - i, 0), j - i - 1)),
         info=pb.info | {"machine_segments": [i, j]})
