@@ -29,9 +29,10 @@ from invariant_sets import (
     write_bank,
 )
 from mpc_gantry import __version__
-from mpc_gantry.errors import CacheError, NotCertifiableError
+from mpc_gantry.errors import CacheError, InputError, NotCertifiableError
 from mpc_gantry.machine.parameters import Machine
 from mpc_gantry.models.budget import Allocation
+from mpc_gantry.models.force_budget import Envelope, force_budget
 from mpc_gantry.models.lti import MM_S
 
 from .compute import (
@@ -124,6 +125,9 @@ def _pair_metadata(pair: SetPair, scenario: SetScenario, machine: Machine) -> di
         "machine": machine.name,
         "grid": {"lo": g.lo, "hi": g.hi, "count": g.count, "edges": g.edges.tolist()},
         "allocation": asdict(pair.allocation),
+        # the envelope the sets' force budget was bounded over: with budget rounds it is the
+        # previous round's sets' extents, which the stored pair alone cannot give back
+        "budget_envelope": asdict(pair.budget.envelope) if pair.budget is not None else None,
         "bounds": asdict(pair.bounds),
         "consistency": pair.consistency.checks,
         "head": _axis_meta(pair.head),
@@ -372,6 +376,17 @@ def _pair_from(directory: str | Path, scenario: SetScenario, machine: Machine,
     sm = scenario_models(scenario, machine)
     alloc = Allocation(**meta["allocation"])
     budget = scenario_budget(scenario, machine, sm)
+    if scenario.sets.budget_rounds > 0:
+        # the stored envelope is only an input: the sets are verified for the W it gives and
+        # the fixed-point check below recomputes, from the sets' arrays, that it covers them
+        stored = meta.get("budget_envelope")
+        if not isinstance(stored, dict):
+            raise _stale(directory, "set bank without the envelope its budget rounds used")
+        try:
+            env = Envelope(**stored)
+        except (TypeError, InputError) as exc:
+            raise _stale(directory, f"set bank with a bad budget envelope ({exc})") from exc
+        budget = force_budget(sm.cp, machine.uncertainty, env, scenario.sets.safety_factor)
     e_meas = encoder_error(machine)
     delay, frac = delay_samples(machine), delay_fraction(machine)
     hp = head_problem_for(scenario, sm, alloc, budget, e_meas, delay, frac)

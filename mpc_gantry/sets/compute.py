@@ -12,6 +12,7 @@ existence trials of the tolerance search (``verify_sets=False``), which never st
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -53,9 +54,12 @@ from .switching import check_crossing, segmented_sets
 
 __all__ = [
     "AxisSet",
+    "BUDGET_ROUND_GAIN",
+    "BUDGET_ROUND_ROOM",
     "Consistency",
     "SetPair",
     "axis_extents",
+    "budget_over_sets",
     "check_consistency",
     "pair_evidence",
     "set_envelope",
@@ -545,10 +549,69 @@ def compute_pair(
     if not isinstance(n_jobs, int) or n_jobs < 1:
         raise InputError("n_jobs", n_jobs, "an integer >= 1")
     say = progress or (lambda msg: None)
-    st = scenario.sets
     sm = scenario_models(scenario, machine)
-    cp, grid = sm.cp, sm.grid
+    grid = sm.grid
     e_meas, budget, alloc = scenario_allocation(scenario, machine, sm, eps_x, eps_y)
+    head, beam = _sets_for(scenario, machine, sm, alloc, budget, e_meas, verify_sets, n_jobs, say)
+    consistency, bounds = pair_evidence(machine, sm, budget, head, beam)
+    if not consistency.ok:
+        bad = [k for k, c in consistency.checks.items() if not c["ok"]]
+        raise NotCertifiableError(
+            "the axes' sets make assumptions about each other that do not hold: " + ", ".join(bad)
+        )
+    for r in range(scenario.sets.budget_rounds):
+        # the budget bounded over the sets' own extents instead of their constraints; the sets
+        # are recomputed for its smaller W with the same constraints (a round is kept only if
+        # its sets exist and pass the fixed-point check themselves; docs/theory.md §5.4)
+        smaller = budget_over_sets(machine, sm, budget, head, beam, BUDGET_ROUND_ROOM)
+        if all(smaller.total(a) > (1.0 - BUDGET_ROUND_GAIN) * budget.total(a) for a in CHANNELS):
+            say(f"budget round {r + 1}: W shrinks by less than {BUDGET_ROUND_GAIN:.0%}; done")
+            break
+        say(f"budget round {r + 1}: the sets recomputed for the budget over their extents")
+        try:
+            h2, b2 = _sets_for(scenario, machine, sm, alloc, smaller, e_meas, verify_sets, n_jobs,
+                               say)
+        except NotCertifiableError as exc:
+            say(f"budget round {r + 1}: {exc}; the previous round's sets are kept")
+            break
+        c2, bo2 = pair_evidence(machine, sm, smaller, h2, b2)
+        if not c2.ok:
+            say(f"budget round {r + 1}: its sets fail the fixed-point check; the previous "
+                "round's are kept")
+            break
+        head, beam, budget, consistency, bounds = h2, b2, smaller, c2, bo2
+    return SetPair(
+        head=head,
+        beam=beam,
+        allocation=alloc,
+        bounds=bounds,
+        consistency=consistency,
+        key=design_key(scenario, machine),
+        grid=grid,
+        budget=budget,
+    )
+
+
+#: A budget round (``sets.budget_rounds``) is tried only when it shrinks some channel of the
+#: budget by at least this fraction: below it the sets would barely change for a whole
+#: computation's cost.
+BUDGET_ROUND_GAIN = 0.02
+
+#: Relative room a budget round leaves above the previous sets' extents: the sets recomputed for
+#: the smaller W come out a little larger at times (measured on the 7-segment declared circle:
+#: the head speed extent 566.04 against 565.93 mm/s), and a budget bounded over the extents
+#: exactly would then fail its own fixed-point check.
+BUDGET_ROUND_ROOM = 0.01
+
+
+def _sets_for(
+    scenario: SetScenario, machine: Machine, sm: ScenarioModels, alloc: Allocation,
+    budget: ForceBudget, e_meas: float, verify_sets: bool, n_jobs: int,
+    say: Callable[[str], object],
+) -> tuple[AxisSet, AxisSet]:
+    """The head set, then the beam set (common, or per segment when no common one exists)."""
+    st = scenario.sets
+    cp, grid = sm.cp, sm.grid
     say("head-axis set")
     delay, frac = delay_samples(machine), delay_fraction(machine)
     head = compute_axis(head_problem_for(scenario, sm, alloc, budget, e_meas, delay, frac),
@@ -564,22 +627,38 @@ def compute_pair(
         check_crossing(grid, head.extents["x_dot_m"] * MM_S, scenario.Ts, e_meas)
         say(f"no common beam set ({exc}); per-segment sets with verified hand-overs")
         beam = compute_segmented_axis(bp, verify_sets, common_failure=str(exc), n_jobs=n_jobs)
-    consistency, bounds = pair_evidence(machine, sm, budget, head, beam)
-    if not consistency.ok:
-        bad = [k for k, c in consistency.checks.items() if not c["ok"]]
-        raise NotCertifiableError(
-            "the axes' sets make assumptions about each other that do not hold: " + ", ".join(bad)
-        )
-    return SetPair(
-        head=head,
-        beam=beam,
-        allocation=alloc,
-        bounds=bounds,
-        consistency=consistency,
-        key=design_key(scenario, machine),
-        grid=grid,
-        budget=budget,
-    )
+    return head, beam
+
+
+def budget_over_sets(machine: Machine, sm: ScenarioModels, budget: ForceBudget, head: AxisSet,
+                     beam: AxisSet, room: float = 0.0) -> ForceBudget:
+    """The force budget bounded over the extents of computed sets (what the fixed-point check
+    of :func:`check_consistency` compares with the budget the sets were computed for).
+
+    Parameters
+    ----------
+    machine : Machine
+        The machine with its declared uncertainty.
+    sm : ScenarioModels
+        Models.
+    budget : ForceBudget
+        The budget the sets were computed for (its envelope's geometry, contract and hold are
+        kept; its W gives the rebuilt speeds' errors).
+    head, beam : AxisSet
+        The computed sets.
+    room : float
+        Relative room above the extents (speeds, angle, rate), never beyond the envelope the
+        budget used (:data:`BUDGET_ROUND_ROOM` for a budget round; 0 for the check).
+    """
+    cp = machine.control_params()
+    e_meas = encoder_error(machine)
+    used = budget.envelope
+    env = set_envelope(used, head, beam, e_meas / cp.L, speed_errors(sm, budget, e_meas))
+    if room:
+        env = dataclasses.replace(env, **{
+            k: min(getattr(used, k), (1.0 + room) * getattr(env, k))
+            for k in ("x_dot", "y_dot", "theta", "theta_dot")})
+    return force_budget(cp, machine.uncertainty, env, budget.safety_factor)
 
 
 def pair_evidence(machine: Machine, sm: ScenarioModels, budget: ForceBudget, head: AxisSet,

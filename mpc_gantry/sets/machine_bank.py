@@ -116,6 +116,8 @@ class BankSets:
         Always ``"rpi"`` (per-segment sets are inner sets of their witnesses).
     grow_iterations : int
         Always 0.
+    budget_rounds : int
+        Always 0 (a bank's budget is bounded over its sets' constraints).
     """
 
     seg_lo: float
@@ -126,6 +128,7 @@ class BankSets:
     safety_factor: float
     algorithm: str = "rpi"
     grow_iterations: int = 0
+    budget_rounds: int = 0
 
 
 @dataclass(frozen=True)

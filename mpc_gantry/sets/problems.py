@@ -143,6 +143,9 @@ class SetSettings(_Dataclass, Protocol):
     @property
     def grow_iterations(self) -> int: ...
 
+    @property
+    def budget_rounds(self) -> int: ...
+
 
 class SetScenario(Protocol):
     """The fields of a scenario the set computation depends on."""

@@ -137,6 +137,11 @@ class SetSpec:
         ``"grow"`` (inside-out from the RPI set), ``"rpi"`` (feedback RPI only) or ``"max"``.
     grow_iterations : int
         Iteration cap of the inside-out growth.
+    budget_rounds : int
+        Rounds in which the force budget is bounded again over the computed sets' own extents
+        (instead of their state constraints) and the sets are recomputed for the smaller W,
+        each round kept only when its sets exist and pass the fixed-point check (0: the
+        budget over the constraints only; docs/theory.md §5.4).
     """
 
     seg_lo: float = -0.055
@@ -147,6 +152,7 @@ class SetSpec:
     safety_factor: float = 1.0
     algorithm: str = "grow"
     grow_iterations: int = 3
+    budget_rounds: int = 0
 
 
 @dataclass(frozen=True)
@@ -567,6 +573,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         safety_factor=st.number("safety_factor", d0.safety_factor, lo=1.0, hi=100.0),
         algorithm=st.string("algorithm", d0.algorithm, choices=ALGORITHMS),
         grow_iterations=st.integer("grow_iterations", d0.grow_iterations, lo=0, hi=100),
+        budget_rounds=st.integer("budget_rounds", d0.budget_rounds, lo=0, hi=10),
     )
     set_bank = None
     if "bank" in st.data:

@@ -1,0 +1,102 @@
+"""The force budget bounded over the computed sets' own extents (``sets.budget_rounds``): a
+smaller W from the same declared causes, kept only when its sets pass the fixed-point check
+(docs/theory.md §5.4)."""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mpc_gantry.errors import CacheError, InputError
+from mpc_gantry.sets import compute_pair
+from mpc_gantry.sets.cache import load_pair, save_pair
+from mpc_gantry.sets.compute import BUDGET_ROUND_ROOM, budget_over_sets, check_consistency
+from mpc_gantry.sets.envelope import encoder_error, speed_errors
+from mpc_gantry.sets.problems import scenario_models
+from mpc_gantry.workflows.runs import load_scenario_machine
+from mpc_gantry.workflows.scenario import load_scenario
+
+
+def _rounds(src: Path, tmp: Path, rounds: int | str) -> Path:
+    text = re.sub(r'name = "[^"]+"', f'name = "rounds{rounds}"', src.read_text(), count=1)
+    text = text.replace("[sets]\n", f"[sets]\nbudget_rounds = {rounds}\n", 1)
+    out = tmp / f"rounds{rounds}.toml"
+    out.write_text(text)
+    return out
+
+
+@pytest.fixture(scope="module")
+def pairs(data_dir, tmp_path_factory):
+    """The 7-segment declared circle without and with one budget round."""
+    tmp = tmp_path_factory.mktemp("rounds")
+    out = {}
+    for r in (0, 1):
+        sc = load_scenario(_rounds(data_dir / "yuan2019_circle_7seg_declared.toml", tmp, r))
+        m = load_scenario_machine(sc)
+        out[r] = (sc, m, compute_pair(sc, m))
+    return out
+
+
+def test_a_budget_round_shrinks_the_beam_w_and_its_sets_pass_the_fixed_point_check(pairs):
+    """The budget over the constraints charges viscous friction and Coriolis at the speed and
+    rate caps (1 m/s, 200 mrad/s); over the sets' extents they are about 0.53 m/s and
+    38 mrad/s, so the beam's F_d1 falls by about 40 %. The kept sets are checked against the
+    budget they were computed for, recomputed from their own extents."""
+    sc, m, before = pairs[0]
+    _, _, after = pairs[1]
+    b0, b1 = before.budget, after.budget
+    assert b0 is not None and b1 is not None
+    assert b0.envelope.source == "the sets' state constraints"
+    assert b1.envelope.source == "the computed sets' extents"
+    assert b1.total("y.F_d1") < 0.7 * b0.total("y.F_d1")
+    assert b1.total("y.F_d2") < b0.total("y.F_d2") and b1.total("x") <= b0.total("x")
+    # every term that depends on the envelope got no larger, and the rest did not change
+    t0 = {(t.axis, t.term): t.value for t in b0.terms}
+    for t in b1.terms:
+        assert t.value <= t0[(t.axis, t.term)] * (1 + 1e-12), t.term
+    assert after.consistency.ok and after.head.verification["passed"]
+    assert after.beam.verification["passed"]
+    # the check is the independent one, recomputed here from the sets' arrays
+    sm = scenario_models(sc, m)
+    again = check_consistency(m, b1, after.head, after.beam,
+                              speed_errors(sm, b1, encoder_error(m)))
+    assert again.ok
+    # the envelope the round used is the previous sets' extents with the stated room
+    exact = budget_over_sets(m, sm, b0, before.head, before.beam)
+    assert b1.envelope.x_dot == pytest.approx(
+        min(b0.envelope.x_dot, (1 + BUDGET_ROUND_ROOM) * exact.envelope.x_dot))
+    # the beam W itself (its velocity half-widths) is smaller
+    w0 = before.beam.problem.residuals[3].W_b
+    w1 = after.beam.problem.residuals[3].W_b
+    assert np.all(w1 <= w0 * (1 + 1e-9)) and np.any(w1 < 0.9 * w0)
+
+
+def test_a_stored_pair_of_a_budget_round_reloads_with_its_budget_and_without_it_is_refused(
+    pairs, tmp_path
+):
+    sc, m, pair = pairs[1]
+    d = tmp_path / "bank"
+    save_pair(pair, d, sc, m)
+    loaded = load_pair(d, sc, m)
+    assert loaded.budget is not None and pair.budget is not None
+    assert loaded.budget.total("y.F_d1") == pytest.approx(pair.budget.total("y.F_d1"),
+                                                          rel=1e-12)
+    assert loaded.consistency.ok
+    assert loaded.bounds.euclidean == pytest.approx(pair.bounds.euclidean, rel=1e-9)
+    # a bank that does not carry the envelope cannot say which W its sets were computed for
+    bare = tmp_path / "bare"
+    save_pair(dataclasses.replace(pair, budget=None), bare, sc, m)
+    with pytest.raises(CacheError, match="envelope its budget rounds used"):
+        load_pair(bare, sc, m)
+
+
+def test_budget_rounds_outside_zero_to_ten_are_refused_naming_the_field(data_dir, tmp_path):
+    for bad in ("-1", "11", "1.5"):
+        path = _rounds(data_dir / "yuan2019_circle_7seg_declared.toml", tmp_path, bad)
+        with pytest.raises(InputError) as e:
+            load_scenario(path)
+        assert e.value.field == "sets.budget_rounds"
