@@ -25,9 +25,11 @@ from typing import Any
 
 from invariant_sets import LinearSystem, Polytope, rpi_inner
 from mpc_gantry.fileio import write_json_atomic
+from mpc_gantry.sets.delayed import (
+    beam_problem_for,
+)
 from mpc_gantry.sets.envelope import scenario_allocation
 from mpc_gantry.sets.problems import (
-    beam_problem_for,
     head_force_bound,
     scenario_models,
     tracking_gain,

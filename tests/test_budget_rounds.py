@@ -14,7 +14,7 @@ import pytest
 from mpc_gantry.errors import CacheError, InputError
 from mpc_gantry.sets import compute_pair
 from mpc_gantry.sets.cache import load_pair, save_pair
-from mpc_gantry.sets.compute import BUDGET_ROUND_ROOM, budget_over_sets, check_consistency
+from mpc_gantry.sets.consistency import BUDGET_ROUND_ROOM, budget_over_sets, check_consistency
 from mpc_gantry.sets.envelope import encoder_error, speed_errors
 from mpc_gantry.sets.problems import scenario_models
 from mpc_gantry.workflows.runs import load_scenario_machine
@@ -94,9 +94,37 @@ def test_a_stored_pair_of_a_budget_round_reloads_with_its_budget_and_without_it_
         load_pair(bare, sc, m)
 
 
-def test_budget_rounds_outside_zero_to_ten_are_refused_naming_the_field(data_dir, tmp_path):
-    for bad in ("-1", "11", "1.5"):
-        path = _rounds(data_dir / "yuan2019_circle_7seg_declared.toml", tmp_path, bad)
-        with pytest.raises(InputError) as e:
-            load_scenario(path)
-        assert e.value.field == "sets.budget_rounds"
+def _with_sets(src: Path, tmp: Path, line: str) -> Path:
+    text = re.sub(r'name = "[^"]+"', 'name = "sets_line"', src.read_text(), count=1)
+    out = tmp / "sets_line.toml"
+    out.write_text(text.replace("[sets]\n", f"[sets]\n{line}\n", 1))
+    return out
+
+
+@pytest.mark.parametrize(("line", "field"), [
+    ("budget_rounds = -1", "sets.budget_rounds"),
+    ("budget_rounds = 11", "sets.budget_rounds"),
+    ("budget_rounds = 1.5", "sets.budget_rounds"),
+    ("merge_loss = 0.0", "sets.merge_loss"),
+    ("merge_loss = -0.5", "sets.merge_loss"),
+    ('merge_loss = "half"', "sets.merge_loss"),
+])
+def test_bad_budget_rounds_or_merge_loss_are_refused_naming_the_field(data_dir, tmp_path, line,
+                                                                      field):
+    path = _with_sets(data_dir / "yuan2019_circle_7seg_declared.toml", tmp_path, line)
+    with pytest.raises(InputError) as e:
+        load_scenario(path)
+    assert e.value.field == field
+
+
+def test_the_merge_cap_reaches_the_beam_problem_and_only_it(data_dir, tmp_path):
+    from mpc_gantry.sets.delayed import beam_problem_for, head_problem_for
+    from mpc_gantry.sets.envelope import scenario_allocation
+    sc = load_scenario(_with_sets(data_dir / "yuan2019_circle_7seg_declared.toml", tmp_path,
+                                  "merge_loss = 0.5"))
+    m = load_scenario_machine(sc)
+    sm = scenario_models(sc, m)
+    e_meas, budget, alloc = scenario_allocation(sc, m, sm)
+    assert beam_problem_for(sc, sm, alloc, 100.0, budget, e_meas, 1).merge_loss == 0.5
+    # the head has one model: nothing to merge
+    assert head_problem_for(sc, sm, alloc, budget, e_meas, 1).merge_loss is None

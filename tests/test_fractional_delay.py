@@ -14,7 +14,7 @@ from scipy.integrate import solve_ivp
 from mpc_gantry.errors import NotCertifiableError
 from mpc_gantry.models.lti import SegmentGrid, SwitchedBank, rediscretised
 from mpc_gantry.sets import compute_pair
-from mpc_gantry.sets.problems import fractional_contract_rows
+from mpc_gantry.sets.delayed import fractional_contract_rows
 from mpc_gantry.workflows.certification import certify
 from mpc_gantry.workflows.runs import load_scenario_machine
 from mpc_gantry.workflows.scenario import load_scenario
@@ -97,13 +97,9 @@ def test_the_fractional_system_moves_the_state_as_the_split_sample_does(laser, c
     the pending input and a_(k-1) until the switch, the new input and a_k after it."""
     sc = load_scenario(circle_7seg)
     machine = load_scenario_machine(sc)
+    from mpc_gantry.sets.delayed import beam_problem_for, delayed_problem
     from mpc_gantry.sets.envelope import scenario_allocation
-    from mpc_gantry.sets.problems import (
-        beam_problem_for,
-        delayed_problem,
-        head_problem,
-        scenario_models,
-    )
+    from mpc_gantry.sets.problems import head_problem, scenario_models
     sm = scenario_models(sc, machine)
     e_meas, budget, alloc = scenario_allocation(sc, machine, sm)
     bp = beam_problem_for(sc, sm, alloc, 100.0, budget, e_meas, 0, fraction=F)

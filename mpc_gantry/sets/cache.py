@@ -44,17 +44,19 @@ from .compute import (
     pair_evidence,
     verify_axis,
 )
+from .delayed import (
+    beam_problem_for,
+    delay_fraction,
+    delay_samples,
+    head_problem_for,
+)
 from .envelope import encoder_error, scenario_budget
 from .problems import (
     AxisProblem,
     SetScenario,
-    beam_problem_for,
-    delay_fraction,
-    delay_samples,
     design_inputs,
     design_key,
     head_force_bound,
-    head_problem_for,
     scenario_models,
 )
 from .switching import rebuild_segments, verify_segments

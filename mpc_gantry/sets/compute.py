@@ -5,14 +5,14 @@ the beam sees), then the beam set shared by every segment model, runs the indepe
 :mod:`invariant_sets.verify` on every model (the verifier is the arbiter: a model that fails it is
 added to the computation before recomputing), re-derives the force budget from the extents of
 the computed sets and checks that the budget the sets were computed for covers it
-(:func:`check_consistency`, docs/theory.md §5), and returns the
+(:func:`~mpc_gantry.sets.consistency.check_consistency`, docs/theory.md §5; with
+``sets.budget_rounds``, recomputes the sets for the budget over their extents), and returns the
 certified bounds of the budget (docs/theory.md §4). Nothing unverified is returned, except by the
 existence trials of the tolerance search (``verify_sets=False``), which never store a set.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -33,20 +33,29 @@ from invariant_sets import (
 from mpc_gantry.errors import InputError, NotCertifiableError
 from mpc_gantry.machine.parameters import Machine
 from mpc_gantry.models.budget import Allocation, CertifiedBounds, certified_bounds
-from mpc_gantry.models.force_budget import CHANNELS, Envelope, ForceBudget, force_budget
+from mpc_gantry.models.force_budget import CHANNELS, ForceBudget
 from mpc_gantry.models.lti import MM_S, UM, SegmentGrid
 
+from .consistency import (
+    BUDGET_ROUND_GAIN,
+    BUDGET_ROUND_ROOM,
+    Consistency,
+    budget_over_sets,
+    check_consistency,
+)
+from .delayed import (
+    beam_problem_for,
+    delay_fraction,
+    delay_samples,
+    head_problem_for,
+)
 from .envelope import encoder_error, intra_sample_excursion, scenario_allocation, speed_errors
 from .problems import (
     AxisProblem,
     ScenarioModels,
     SetScenario,
-    beam_problem_for,
-    delay_fraction,
-    delay_samples,
     design_key,
     head_force_bound,
-    head_problem_for,
     scenario_models,
     tracking_gain,
 )
@@ -54,15 +63,9 @@ from .switching import check_crossing, segmented_sets
 
 __all__ = [
     "AxisSet",
-    "BUDGET_ROUND_GAIN",
-    "BUDGET_ROUND_ROOM",
-    "Consistency",
     "SetPair",
     "axis_extents",
-    "budget_over_sets",
-    "check_consistency",
     "pair_evidence",
-    "set_envelope",
     "compute_axis",
     "compute_pair",
     "compute_segmented_axis",
@@ -278,13 +281,14 @@ def _inner_seed(
     systems = [problem.systems[i] for i in active]
     gd = problem.gain_design
     if gd is None:
-        return rpi_inner(systems, S, C, K=problem.K, K_a=problem.K_a)
+        return rpi_inner(systems, S, C, K=problem.K, K_a=problem.K_a,
+                         merge_loss=problem.merge_loss)
     seed: RCIResult | None = None
     for per_model, scale in _weightings(first):
         gains = _designed_gains(problem, active, per_model, scale)
         K = [g[0] for g in gains]
         K_a = [g[1] for g in gains]
-        seed = rpi_inner(systems, S, C, K=K, K_a=K_a)
+        seed = rpi_inner(systems, S, C, K=K, K_a=K_a, merge_loss=problem.merge_loss)
         if seed.status == "converged":
             seed.info["R_scale"] = scale
             seed.info["per_model_gains"] = per_model
@@ -461,24 +465,6 @@ def compute_segmented_axis(problem: AxisProblem, verify_set: bool = True,
 
 
 @dataclass(frozen=True)
-class Consistency:
-    """Whether each assumption one axis' set makes about the other holds, with the numbers.
-
-    Attributes
-    ----------
-    checks : dict
-        ``name -> {"assumed": x, "implied": y, "ok": bool, "unit": str}``.
-    """
-
-    checks: dict[str, dict[str, Any]]
-
-    @property
-    def ok(self) -> bool:
-        """All assumptions hold."""
-        return all(c["ok"] for c in self.checks.values())
-
-
-@dataclass(frozen=True)
 class SetPair:
     """The verified head and beam sets of a scenario, and what they certify.
 
@@ -592,18 +578,6 @@ def compute_pair(
     )
 
 
-#: A budget round (``sets.budget_rounds``) is tried only when it shrinks some channel of the
-#: budget by at least this fraction: below it the sets would barely change for a whole
-#: computation's cost.
-BUDGET_ROUND_GAIN = 0.02
-
-#: Relative room a budget round leaves above the previous sets' extents: the sets recomputed for
-#: the smaller W come out a little larger at times (measured on the 7-segment declared circle:
-#: the head speed extent 566.04 against 565.93 mm/s), and a budget bounded over the extents
-#: exactly would then fail its own fixed-point check.
-BUDGET_ROUND_ROOM = 0.01
-
-
 def _sets_for(
     scenario: SetScenario, machine: Machine, sm: ScenarioModels, alloc: Allocation,
     budget: ForceBudget, e_meas: float, verify_sets: bool, n_jobs: int,
@@ -628,37 +602,6 @@ def _sets_for(
         say(f"no common beam set ({exc}); per-segment sets with verified hand-overs")
         beam = compute_segmented_axis(bp, verify_sets, common_failure=str(exc), n_jobs=n_jobs)
     return head, beam
-
-
-def budget_over_sets(machine: Machine, sm: ScenarioModels, budget: ForceBudget, head: AxisSet,
-                     beam: AxisSet, room: float = 0.0) -> ForceBudget:
-    """The force budget bounded over the extents of computed sets (what the fixed-point check
-    of :func:`check_consistency` compares with the budget the sets were computed for).
-
-    Parameters
-    ----------
-    machine : Machine
-        The machine with its declared uncertainty.
-    sm : ScenarioModels
-        Models.
-    budget : ForceBudget
-        The budget the sets were computed for (its envelope's geometry, contract and hold are
-        kept; its W gives the rebuilt speeds' errors).
-    head, beam : AxisSet
-        The computed sets.
-    room : float
-        Relative room above the extents (speeds, angle, rate), never beyond the envelope the
-        budget used (:data:`BUDGET_ROUND_ROOM` for a budget round; 0 for the check).
-    """
-    cp = machine.control_params()
-    e_meas = encoder_error(machine)
-    used = budget.envelope
-    env = set_envelope(used, head, beam, e_meas / cp.L, speed_errors(sm, budget, e_meas))
-    if room:
-        env = dataclasses.replace(env, **{
-            k: min(getattr(used, k), (1.0 + room) * getattr(env, k))
-            for k in ("x_dot", "y_dot", "theta", "theta_dot")})
-    return force_budget(cp, machine.uncertainty, env, budget.safety_factor)
 
 
 def pair_evidence(machine: Machine, sm: ScenarioModels, budget: ForceBudget, head: AxisSet,
@@ -733,79 +676,3 @@ def _ey_extent(beam: AxisSet, grid: SegmentGrid) -> float:
             c[0], c[1] = 1.0, -float(x)
             ey_max = max(ey_max, set_extent(A, b, beam.problem.C_A, beam.problem.C_b, c))
     return ey_max
-
-
-def set_envelope(used: Envelope, head: AxisSet, beam: AxisSet, e_theta: float,
-                 speed_err: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Envelope:
-    """The operating envelope the computed sets imply (their extents; contract and geometry as
-    in the envelope the budget used).
-
-    Parameters
-    ----------
-    used : Envelope
-        The envelope the budget was bounded over.
-    head, beam : AxisSet
-        The computed sets.
-    e_theta : float
-        Error bound of the measured angle the sets hold [rad].
-    speed_err : (float, float, float)
-        Error bounds of the rebuilt head speed [m/s], beam speed [m/s] and beam rate [rad/s]
-        (the sets hold the rebuilt speeds; the budget is over the true ones).
-    """
-    ex, ey, eth = speed_err
-    return Envelope(
-        x_abs=used.x_abs,
-        half_segment=used.half_segment,
-        x_dot=head.extents["x_dot_m"] * MM_S + ex,
-        y_dot=beam.extents["y_dot_N"] * MM_S + ey,
-        theta=beam.extents["theta"] * UM + e_theta,
-        theta_dot=beam.extents["theta_dot"] * MM_S + eth,
-        d_theta_ddot=used.d_theta_ddot,
-        Ts=used.Ts,
-        x_dot_error=ex,
-        f_x_prediction_error=used.f_x_prediction_error,
-        hold_samples=used.hold_samples,
-        source="the computed sets' extents",
-    )
-
-
-def check_consistency(
-    machine: Machine, budget: ForceBudget, head: AxisSet, beam: AxisSet,
-    speed_err: tuple[float, float, float],
-) -> Consistency:
-    """The fixed-point check: the budget the sets were computed for covers the budget their
-    own extents imply (docs/theory.md §5).
-
-    The head set's W depends on the beam's angle and rate, the beam's on the head's speed, and
-    both on the speeds the sets allow. The budget was bounded over an envelope; re-bounded over
-    the extents of the computed sets, no channel may come out larger.
-
-    Parameters
-    ----------
-    machine : Machine
-        The machine with its declared uncertainty.
-    budget : ForceBudget
-        The budget the sets' W was computed from.
-    head, beam : AxisSet
-        The computed sets.
-    speed_err : (float, float, float)
-        Error bounds of the rebuilt speeds that the budget's W implies
-        (:func:`~mpc_gantry.sets.envelope.speed_errors`) [m/s, m/s, rad/s].
-    """
-    cp = machine.control_params()
-    env = set_envelope(budget.envelope, head, beam, encoder_error(machine) / cp.L, speed_err)
-    implied = force_budget(cp, machine.uncertainty, env,
-                           budget.safety_factor)
-    checks: dict[str, dict[str, Any]] = {}
-    used_env = budget.envelope
-    # the head-force term used the assumed head-speed error; the speeds include all three
-    checks["rebuilt head-speed error within the budget's"] = {
-        "assumed": used_env.x_dot_error, "implied": speed_err[0], "unit": "m/s",
-        "ok": speed_err[0] <= used_env.x_dot_error * (1 + 1e-12),
-    }
-    for axis, unit in CHANNELS.items():
-        used, need = budget.total(axis), implied.total(axis)
-        checks[f"budget {axis} covers the sets' own envelope"] = {
-            "assumed": used, "implied": need, "unit": unit, "ok": need <= used * (1 + 1e-12),
-        }
-    return Consistency(checks=checks)

@@ -18,13 +18,15 @@ from mpc_gantry.models.disturbance import measured_residual_set, velocity_error_
 from mpc_gantry.models.force_budget import Envelope, ForceBudget, force_budget
 from mpc_gantry.models.lti import MM_S, UM, AxisModel
 
+from .delayed import (
+    delay_fraction,
+    delay_samples,
+)
 from .problems import (
     SPEED_CAP_MARGIN,
     THETA_DOT_CAP,
     ScenarioModels,
     SetScenario,
-    delay_fraction,
-    delay_samples,
     head_force_bound,
 )
 

@@ -118,6 +118,8 @@ class BankSets:
         Always 0.
     budget_rounds : int
         Always 0 (a bank's budget is bounded over its sets' constraints).
+    merge_loss : float or None
+        Always None (a bank's sets are per segment: one model each, nothing merged).
     """
 
     seg_lo: float
@@ -129,6 +131,7 @@ class BankSets:
     algorithm: str = "rpi"
     grow_iterations: int = 0
     budget_rounds: int = 0
+    merge_loss: float | None = None
 
 
 @dataclass(frozen=True)

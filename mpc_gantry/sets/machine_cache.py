@@ -42,6 +42,12 @@ from .compute import (
     compute_segmented_axis,
     pair_evidence,
 )
+from .delayed import (
+    beam_problem_for,
+    delay_fraction,
+    delay_samples,
+    head_problem_for,
+)
 from .envelope import scenario_allocation
 from .machine_bank import (
     BankDesign,
@@ -54,12 +60,8 @@ from .machine_bank import (
 from .problems import (
     AxisProblem,
     ScenarioModels,
-    beam_problem_for,
-    delay_fraction,
-    delay_samples,
     design_key,
     head_force_bound,
-    head_problem_for,
     scenario_models,
 )
 from .switching import check_crossing

@@ -16,7 +16,7 @@ beam disturbance adds), and the head set is computed for ``|F_dx| <= w_contract 
 Coulomb``. The beam's known-input box for the head force ``f_x`` is bounded by the head input
 limit and the largest head speed of the *computed* head set; the nonlinear terms charged to the
 margins are bounded from the computed sets afterwards
-(:func:`mpc_gantry.sets.compute.check_consistency`).
+(:func:`mpc_gantry.sets.consistency.check_consistency`).
 
 The scenario is described by protocols (:class:`SetScenario`): the set layer sits below the
 workflows that load scenario files, and needs only these fields of one.
@@ -24,7 +24,6 @@ workflows that load scenario files, and needs only these fields of one.
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 from collections.abc import Sequence
@@ -34,7 +33,7 @@ from typing import Any, ClassVar, Protocol
 import numpy as np
 
 from invariant_sets import LinearSystem, lqr_gain
-from invariant_sets.delay import delayed_witness, pending_rows, with_input_delay
+from invariant_sets.delay import delayed_witness
 from mpc_gantry import __version__
 from mpc_gantry.errors import InputError, NotCertifiableError
 from mpc_gantry.machine.parameters import ControlParams, Machine
@@ -45,7 +44,6 @@ from mpc_gantry.models.disturbance import (
     kernel,
     measured_residual_set,
 )
-from mpc_gantry.models.force_budget import ForceBudget
 from mpc_gantry.models.lti import MM_S, UM, AxisModel, SegmentGrid, SwitchedBank, rediscretised
 from mpc_gantry.models.measured_state import error_maps
 
@@ -59,18 +57,12 @@ __all__ = [
     "SetSettings",
     "Tolerances",
     "beam_problem",
-    "beam_problem_for",
-    "delay_fraction",
-    "delay_samples",
-    "delayed_problem",
-    "fractional_contract_rows",
     "design_inputs",
     "design_key",
     "SPEED_CAP_MARGIN",
     "THETA_DOT_CAP",
     "head_force_bound",
     "head_problem",
-    "head_problem_for",
     "scenario_models",
     "theta_ddot_rows",
     "tracking_gain",
@@ -145,6 +137,9 @@ class SetSettings(_Dataclass, Protocol):
 
     @property
     def budget_rounds(self) -> int: ...
+
+    @property
+    def merge_loss(self) -> float | None: ...
 
 
 class SetScenario(Protocol):
@@ -271,6 +266,8 @@ class AxisProblem:
     segment_S : tuple of (S_A, S_b)
         The beam's state constraints with the tolerance rows of each segment's own interval (the
         per-segment sets of docs/theory.md §7.2); empty for the head.
+    merge_loss : float or None
+        The cap on merging the models' rows of a common inner set (``sets.merge_loss``).
     """
 
     axis: str
@@ -293,6 +290,7 @@ class AxisProblem:
     delay_fraction: float = 0.0
     switch_systems: tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...] = ()
     segment_S: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
+    merge_loss: float | None = None
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -322,79 +320,6 @@ class AxisProblem:
             return K, K_a
         sw = self.switch_systems[i] if self.switch_systems else None
         return delayed_witness(self.base_systems[i], K, K_a, self.delayed_known, to_switch=sw)
-
-
-def delayed_problem(problem: AxisProblem, delayed_known: tuple[int, ...] | None = None,
-                    fraction: float = 0.0) -> AxisProblem:
-    """The problem with one sample of computation delay, or a fraction of one: pending inputs
-    and the known inputs acting now as states, exactly (docs/theory.md §8.5, §8.6).
-
-    Parameters
-    ----------
-    problem : AxisProblem
-        The undelayed problem.
-    delayed_known : tuple of int, optional
-        Known-input columns fixed one sample before they act. Default: every column. The
-        gantry's known inputs all are: the reference acceleration is on the previewed path and
-        the beam's head force is fixed by the head's input one sample ahead; a column left out
-        would act unanswered for a sample, since the input chosen now acts from the next one.
-    fraction : float
-        0: the input chosen at ``k`` acts from ``k + 1``. In ``(0, 1)``: it acts from
-        ``k + f``; the pending input (and the pending known inputs: the reference's acceleration
-        steps at the switches, theory §8.6) acts until then, the new one after it, each with
-        its exact part of the ZOH integral, from the models rediscretised at ``f Ts`` and
-        ``(1 - f) Ts``. Mixed rows then hold at the start only; the caller adds the others
-        (:func:`fractional_contract_rows`).
-
-    Raises
-    ------
-    ValueError
-        For a problem already delayed or a fraction outside ``[0, 1)``.
-    """
-    if problem.delay:
-        raise ValueError("problem: already delayed; allowed: an undelayed problem")
-    if not 0.0 <= fraction < 1.0:
-        raise ValueError(f"fraction: got {fraction!r}; allowed: a number in [0, 1)")
-    base = problem.systems
-    if delayed_known is None:
-        delayed_known = tuple(range(base[0].E_a.shape[1]))
-    dl = list(delayed_known)
-    switch: tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...] = ()
-    if fraction > 0:
-        Ts = problem.models[0].Ts
-        late = [rediscretised(m, (1.0 - fraction) * Ts) for m in problem.models]
-        early = [rediscretised(m, fraction * Ts) for m in problem.models]
-        systems = tuple(with_input_delay(s, delayed_known, after_switch=(m.G, m.E_a[:, dl]))
-                        for s, m in zip(base, late, strict=True))
-        switch = tuple((m.F, m.G, m.E_a) for m in early)
-    else:
-        systems = tuple(with_input_delay(s, delayed_known) for s in base)
-    n = problem.models[0].F.shape[0]
-    extra = systems[0].F.shape[0] - n
-    pad = np.zeros((0, extra))
-
-    def padded(A: np.ndarray) -> np.ndarray:
-        return np.hstack([A, np.zeros((A.shape[0], extra))]) if A.size else pad
-
-    P_A, P_b = pending_rows(base[0], delayed_known)
-    m0 = problem.models[0]
-    names = tuple(f"{u} pending" for u in m0.input_names) + tuple(
-        f"{m0.known_names[i]} pending" for i in delayed_known)
-    units = tuple(m0.input_units) + tuple(m0.known_units[i] for i in delayed_known)
-    K, K_a = delayed_witness(base[0], problem.K, problem.K_a, delayed_known,
-                             to_switch=switch[0] if switch else None)
-    info = problem.info | {"delay_samples": 1 if fraction == 0 else 0}
-    if fraction:
-        info["delay_fraction"] = fraction
-    return dataclasses.replace(
-        problem, systems=systems, delay_fraction=float(fraction), switch_systems=switch,
-        S_A=np.vstack([padded(problem.S_A), P_A]), S_b=np.concatenate([problem.S_b, P_b]),
-        C_A=padded(problem.C_A), C_b=problem.C_b, K=K, K_a=K_a,
-        segment_S=tuple((np.vstack([padded(A), P_A]), np.concatenate([b, P_b]))
-                        for A, b in problem.segment_S),
-        delay=1, delayed_known=tuple(delayed_known), base_systems=base,
-        extra_names=names, extra_units=units, info=info,
-    )
 
 
 def _box_rows(idx: list[int], half: list[float], n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -547,57 +472,6 @@ def theta_ddot_rows(model: AxisModel, d: float) -> tuple[np.ndarray, np.ndarray,
     YuT = row @ model.Bd + bu
     YaT = np.array([0.0, row @ model.Bd_known[:, 0] + bf])
     return d * np.vstack([Yz0, YzT]), d * np.vstack([Yu0, YuT]), d * np.vstack([Ya0, YaT])
-
-
-def fractional_contract_rows(model: AxisModel, d: float, fraction: float
-                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``d * theta_ddot`` at the four instants of a sample split by a fractional delay (nominal,
-    no disturbance), on the delayed state ``(z, u_pending, (a_y, f_x) pending)``, the new input
-    and the new known inputs (scaled units; result in [m/s^2]).
-
-    The pending input and head force act from the start to the switch at ``f Ts``, the new ones
-    from there to the end, so ``theta_ddot`` jumps at the switch: the rows hold at the start,
-    just before and just after the switch, and at the end (docs/theory.md §8.6).
-
-    Parameters
-    ----------
-    model : AxisModel
-        A beam model.
-    d : float
-        Head offset from the beam centre line [m].
-    fraction : float
-        The switch ``f`` in ``(0, 1)`` [samples].
-
-    Returns
-    -------
-    Yz, Yu, Ya : ndarray, shapes (4, 9), (4, 2), (4, 2)
-    """
-    s = model.plant_scale
-    row = model.Ac[3] * s  # theta_ddot per scaled plant coordinate
-    bu = model.Bc[3]
-    bf = float(model.Bc_known[3, 0])
-    early = rediscretised(model, fraction * model.Ts)
-    late = rediscretised(model, (1.0 - fraction) * model.Ts)
-    Pz = np.zeros((4, 5))
-    Pz[1, 2] = 1.0
-    Pz[2, 1] = 1.0
-    Pz[3, 3] = 1.0
-    # the state at the switch, xi_s = A_e z + B_e u_p + k_e f_p (scaled plant coordinates)
-    A_e, B_e, k_e = early.Ad @ Pz, early.Bd, early.Bd_known[:, 0]
-    zero2 = np.zeros(2)
-
-    def on_state(Az: np.ndarray, Bp: np.ndarray, kp: float) -> np.ndarray:
-        return np.concatenate([row @ Az, Bp, [0.0, kp]])
-
-    Yz = np.vstack([
-        on_state(Pz, bu, bf),  # start: the pending input
-        on_state(A_e, row @ B_e + bu, float(row @ k_e) + bf),  # switch, pending input
-        on_state(A_e, row @ B_e, float(row @ k_e)),  # switch, new input
-        on_state(late.Ad @ A_e, row @ late.Ad @ B_e, float(row @ late.Ad @ k_e)),  # end
-    ])
-    Yu = np.vstack([zero2, zero2, bu, row @ late.Bd + bu])
-    Ya = np.vstack([zero2, zero2, [0.0, bf], [0.0, float(row @ late.Bd_known[:, 0]) + bf]])
-    return d * Yz, d * Yu, d * Ya
 
 
 def _theta_ddot_w_margin(
@@ -839,82 +713,3 @@ def scenario_models(scenario: SetScenario, machine: Machine) -> ScenarioModels:
 def head_force_bound(cp: ControlParams, v_head_max: float) -> float:
     """Bound on the known head force ``|f_x|`` [N] for head speeds up to ``v_head_max`` [m/s]."""
     return cp.kx * cp.ix_max + cp.bx * v_head_max
-
-
-def delay_samples(machine: Machine) -> int:
-    """The whole samples of computation delay the sets are computed for (0 or 1).
-
-    Raises
-    ------
-    NotCertifiableError
-        For a delay of more than one sample (not modelled; a fraction is judged, not modelled).
-    """
-    n = int(machine.uncertainty.delay.samples)
-    if n > 1:
-        raise NotCertifiableError(f"uncertainty.delay.samples = {n}: delays of more than one "
-                                  "sample are not modelled (allowed: 0 or 1)")
-    return n
-
-
-def delay_fraction(machine: Machine) -> float:
-    """The fraction of a sample of computation delay the sets are computed for (0 or in
-    ``(0, 1)``; docs/theory.md §8.6).
-
-    Raises
-    ------
-    NotCertifiableError
-        For a whole sample plus a fraction (it needs two pending inputs; not modelled).
-    """
-    delay = machine.uncertainty.delay
-    if delay.fraction > 0 and delay.samples > 0:
-        raise NotCertifiableError(
-            f"uncertainty.delay = {delay.samples} samples + {delay.fraction:g}: a whole sample "
-            "plus a fraction is not modelled (allowed: samples 0 or 1 without a fraction, or "
-            "samples 0 with a fraction in [0, 1); latching the output to the next sample makes "
-            "it samples = 2)")
-    return float(delay.fraction)
-
-
-def _fractional_contract(pb: AxisProblem, cp: ControlParams) -> AxisProblem:
-    """The delayed beam problem with the contract at the four instants of a split sample."""
-    lim = float(pb.info["theta_ddot_limit_m_s2"])
-    systems = []
-    for mdl, sys in zip(pb.models, pb.systems, strict=True):
-        Yz, Yu, Ya = fractional_contract_rows(mdl, cp.d, pb.delay_fraction)
-        systems.append(LinearSystem(
-            F=sys.F, G=sys.G, E_a=sys.E_a, a_max=sys.a_max, E_w=sys.E_w, W_A=sys.W_A,
-            W_b=sys.W_b, U_A=sys.U_A, U_b=sys.U_b, Y_z=np.vstack([Yz, -Yz]),
-            Y_u=np.vstack([Yu, -Yu]), Y_a=np.vstack([Ya, -Ya]), Y_b=np.full(2 * len(Yz), lim)))
-    return dataclasses.replace(pb, systems=tuple(systems))
-
-
-def head_problem_for(
-    scenario: SetScenario, sm: ScenarioModels, alloc: Allocation, budget: ForceBudget,
-    e_meas: float, delay: int = 0, fraction: float = 0.0,
-) -> AxisProblem:
-    """:func:`head_problem` with the scenario's head-axis reference limits and budget; with
-    ``delay`` 1 (or a ``fraction`` of a sample, ``delay`` 0) the pending input and the
-    reference acceleration acting now are states."""
-    pb = head_problem(sm.cp, sm.bank.head, alloc, scenario.feed.v_max[0],
-                      scenario.feed.a_max[0], budget.head_box, e_meas)
-    if fraction:
-        return delayed_problem(pb, fraction=fraction)
-    return delayed_problem(pb) if delay else pb
-
-
-def beam_problem_for(
-    scenario: SetScenario, sm: ScenarioModels, alloc: Allocation, f_bar: float,
-    budget: ForceBudget, e_meas: float, delay: int = 0, previous: str = "all",
-    fraction: float = 0.0,
-) -> AxisProblem:
-    """:func:`beam_problem` with the scenario's beam-axis limits, contract and budget; with
-    ``delay`` 1 the pending inputs, the reference acceleration and the head force acting now
-    (the head force fixed by the head's pending input) are states; ``previous`` as in
-    :func:`beam_problem`. With a ``fraction`` (``delay`` 0) the same states, the contract at
-    the four instants of the split sample (:func:`fractional_contract_rows`)."""
-    st = scenario.sets
-    pb = beam_problem(sm.cp, sm.bank, alloc, scenario.feed.v_max[1], scenario.feed.a_max[1],
-                      f_bar, st.w_contract, budget.beam_box, e_meas, previous, fraction)
-    if fraction:
-        return _fractional_contract(delayed_problem(pb, fraction=fraction), sm.cp)
-    return delayed_problem(pb) if delay else pb

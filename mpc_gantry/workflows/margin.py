@@ -113,7 +113,7 @@ def robustness_margin(
     if not (unc.parameters or unc.detents or unc.forces or unc.noise_bound_m > 0):
         raise InputError("uncertainty", {}, "a declared uncertainty to scale (the machine "
                          "declares none: its margin is unbounded)", sc.source_file or None)
-    from mpc_gantry.sets.problems import delay_fraction
+    from mpc_gantry.sets.delayed import delay_fraction
 
     delay_fraction(machine)  # refuses a whole sample plus a fraction before any trial
     say = progress or (lambda msg: None)

@@ -142,6 +142,11 @@ class SetSpec:
         (instead of their state constraints) and the sets are recomputed for the smaller W,
         each round kept only when its sets exist and pass the fixed-point check (0: the
         budget over the constraints only; docs/theory.md §5.4).
+    merge_loss : float or None
+        The cap on merging the segment models' rows of a common inner set
+        (:func:`invariant_sets.rpi_inner`'s ``merge_loss``): a row is merged only when its
+        tightening is at most this times what the row pays per step of the known inputs and W.
+        None: merged on the set's width alone (docs/design-decisions.md §12).
     """
 
     seg_lo: float = -0.055
@@ -153,6 +158,7 @@ class SetSpec:
     algorithm: str = "grow"
     grow_iterations: int = 3
     budget_rounds: int = 0
+    merge_loss: float | None = None
 
 
 @dataclass(frozen=True)
@@ -574,6 +580,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         algorithm=st.string("algorithm", d0.algorithm, choices=ALGORITHMS),
         grow_iterations=st.integer("grow_iterations", d0.grow_iterations, lo=0, hi=100),
         budget_rounds=st.integer("budget_rounds", d0.budget_rounds, lo=0, hi=10),
+        merge_loss=(st.number("merge_loss", 1.0, lo=0.0, hi=1e3, lo_open=True)
+                    if "merge_loss" in st.data else None),
     )
     set_bank = None
     if "bank" in st.data:
