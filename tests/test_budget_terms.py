@@ -75,8 +75,9 @@ def _next(plant: GantryPlant, q, qd, u):
 #: the day the term is tightened, and then this entry must go).
 LOOSE = {
     "joint stiffness kr +10 %": "the kr term is 2 dkr theta bounded over the angle of the sets' "
-    "constraints (50 urad) while the circle turns the beam by about 4 urad: 7.6 % used; bounding "
-    "it over the sets' own extents (the checked fixed point, not built yet) would give 14 %",
+    "constraints (50 urad) while the circle turns the beam by about 4 urad: 7.6 % used; bounded "
+    "over the beam set's own angle extent (24.8 urad, what sets.budget_rounds does) it would be "
+    "about 14 %, still under the 20 % asked",
 }
 
 
