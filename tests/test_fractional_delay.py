@@ -170,9 +170,63 @@ def test_a_plant_whose_computation_ends_later_than_declared_fails_with_the_reaso
                for r in cert.reasons), cert.reasons
 
 
-def test_a_whole_sample_plus_a_fraction_is_refused_naming_the_field(data_dir, tmp_path):
+def test_two_samples_plus_a_fraction_are_refused_naming_the_field(data_dir, tmp_path):
     path = _fractional(data_dir / "yuan2019_circle_7seg_declared.toml", tmp_path, "long",
-                       "samples = 1, fraction = 0.5", 0.5)
+                       "samples = 2, fraction = 0.5", 0.5)
     sc = load_scenario(path)
-    with pytest.raises(NotCertifiableError, match=r"uncertainty.delay = 1 samples \+ 0.5"):
+    with pytest.raises(NotCertifiableError, match=r"uncertainty.delay.samples = 2"):
         compute_pair(sc, load_scenario_machine(sc))
+
+
+def test_a_whole_sample_plus_a_fraction_queues_the_last_input_as_a_second_layer(laser,
+                                                                                circle_7seg):
+    """1 + f samples: the input chosen at k is the fractional system's input at k + 1. The
+    successor moves z as the split sample does with the oldest input until the switch and the
+    queued one after it, and the layers shift by one (the new input joins the queue)."""
+    from mpc_gantry.sets.delayed import beam_problem_for, one_sample_more
+    from mpc_gantry.sets.envelope import scenario_allocation
+    from mpc_gantry.sets.problems import scenario_models
+    sc = load_scenario(circle_7seg)
+    machine = load_scenario_machine(sc)
+    sm = scenario_models(sc, machine)
+    e_meas, budget, alloc = scenario_allocation(sc, machine, sm)
+    pf = beam_problem_for(sc, sm, alloc, 100.0, budget, e_meas, 0, fraction=F)
+    p2 = beam_problem_for(sc, sm, alloc, 100.0, budget, e_meas, 1, fraction=F)
+    assert p2.delay == 2 and p2.inner is not None and p2.modelled_delay == pytest.approx(1 + F)
+    assert p2.n == 13 and p2.state_names[9:] == ("i_1 queued", "i_2 queued", "a_y queued",
+                                                 "f_x queued")
+    with pytest.raises(ValueError, match="allowed: one"):
+        one_sample_more(p2)
+    rng = np.random.default_rng(4)
+    x_f = rng.normal(size=9) * np.array([10, 20, 50, 5, 300, 3, 3, 2, 40])
+    q = np.concatenate([rng.uniform(-5, 5, 2), [-1.0, 30.0]])  # queued input, a, f_x
+    u_new, a_new = rng.uniform(-5, 5, 2), np.array([2.5, -10.0])
+    for i in (0, 3, 6):
+        s1, s2 = pf.systems[i], p2.systems[i]
+        got = s2.F @ np.concatenate([x_f, q]) + s2.G @ u_new + s2.E_a @ a_new
+        want = s1.F @ x_f + s1.G @ q[:2] + s1.E_a @ q[2:]
+        assert np.allclose(got[:9], want, rtol=1e-12, atol=1e-9)
+        assert np.allclose(got[9:], [*u_new, *a_new])
+        # the contract rows moved onto the state: the queued input is the one after the switch
+        Y1 = s1.Y_z @ x_f + s1.Y_u @ q[:2] + s1.Y_a @ q[2:]
+        Y2 = s2.Y_z @ np.concatenate([x_f, q]) + s2.Y_u @ u_new + s2.Y_a @ a_new
+        assert np.allclose(Y1, Y2, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.slow
+def test_a_whole_sample_plus_a_fraction_certifies_on_the_plant_with_that_delay(data_dir,
+                                                                               tmp_path):
+    path = _fractional(data_dir / "yuan2019_circle_7seg_declared.toml", tmp_path, "late13",
+                       f"samples = 1, fraction = {F}", F)
+    text = path.read_text().replace("input_delay_steps = 0", "input_delay_steps = 1")
+    path.write_text(text)
+    cert = certify(str(path), cache_dir=tmp_path / "sets", compare=False)
+    assert cert.verdict == "PASS", cert.reasons
+    assert cert.pair.head.problem.n == 7 and cert.pair.beam.problem.n == 13
+    assert any("model the declared computation delay of 1.3" in r for r in cert.reasons)
+    s = cert.summary()
+    assert s["achieved"]["max_contour_error_m"] <= s["bounds"]["certified_contour_bound_m"]
+    assert 0.05 < s["disturbance"]["max_utilisation"] <= 1.0
+    # a whole sample more: the head force is predicted one sample ahead again
+    terms = {t["term"]: t for t in s["w_budget"] if t["axis"] == "y.F_d2"}
+    assert terms["head force predicted one sample ahead (delay) d bx |r_v|"]["value"] > 0.0

@@ -121,8 +121,9 @@ class BoundedErrorMPC:
                                                                            self.fraction):
             raise ValueError("pair: the head and beam sets model different computation delays")
         # the preview index of what the input chosen now meets: the next sample with a whole
-        # sample of delay; this one with a fraction (it acts within this sample)
-        self._lead = self.delay if self.fraction == 0 else 0
+        # sample of delay; this one with a fraction (it acts within this sample); the next one
+        # with a whole sample plus a fraction (two layers of pending inputs)
+        self._lead = self.delay if self.fraction == 0 else self.delay - 1
         hx = np.eye(1, pair.head.problem.n)
         hy = np.eye(1, pair.beam.problem.n)
         # Condensed QP (inputs only): on the real bank it solved 2-3x faster than the sparse form
@@ -164,9 +165,8 @@ class BoundedErrorMPC:
         self._next_k: int | None = None
         # with delay: the inputs commanded last step (acting now) and the head force the beam
         # model uses now (predicted last step); docs/theory.md §8.5
-        self._pend_x = 0.0
-        self._pend_y = np.zeros(2)
-        self._f_pend = 0.0
+        # the pending inputs, oldest first (one entry per layer): (i_x, (i_1, i_2), f_x)
+        self._queue: list[tuple[float, np.ndarray, float]] = []
         # with a fraction: the new inputs' share of each step's ZOH integral (the pending
         # inputs act with the rest), per model
         self._late_x = self._late_y = None
@@ -208,7 +208,7 @@ class BoundedErrorMPC:
         self._p_tr, self._v_tr = p_tr, v_tr
         self._last = None
         self._next_k = None
-        self._pend_x, self._pend_y, self._f_pend = 0.0, np.zeros(2), 0.0
+        self._queue = [(0.0, np.zeros(2), 0.0) for _ in range(self.delay)]
         self.K = K
         # reference states in the measured-state coordinates (scaled), at rest after the end
         ext = self.N + 2
@@ -252,9 +252,11 @@ class BoundedErrorMPC:
         budget term.
         """
         cp, N = self.cp, self.N
-        if self.delay and not self.fraction:
+        if self._lead:
+            # the force chosen now acts from the next sample on: the head speed predicted there
+            # by the nominal model with the inputs acting during this step
             mx = self.pair.head.problem.models[0]
-            xi_next = mx.Ad @ xi_x + mx.Bd @ np.array([self._pend_x])
+            xi_next = mx.Ad @ xi_x + self._acting_x(None)
             f0 = cp.kx * ix - cp.bx * float(xi_next[1]) * MM_S
             shift = 1
         else:
@@ -269,6 +271,39 @@ class BoundedErrorMPC:
                           - cp.bx * rx.z_pred[1 + shift:N + shift, 1] * MM_S)
         f_bar = self.pair.beam.problem.info["f_bar_N"]
         return f0, np.clip(f_prev, -f_bar, f_bar)
+
+    def _acting(self, new: tuple[float, np.ndarray, float] | None
+                ) -> tuple[tuple[float, np.ndarray, float], tuple[float, np.ndarray, float]]:
+        """The inputs acting during this step: until the switch, and after it (the same for a
+        whole sample). ``new`` is the one chosen now (None while it is not known: then it must
+        not act within this step)."""
+        q = self._queue
+        first = q[0] if q else new
+        second = first
+        if self.fraction:
+            second = q[1] if len(q) > 1 else new
+        if first is None or second is None:
+            raise RuntimeError("the input chosen now acts within this step; pass it")
+        return first, second
+
+    def _acting_x(self, new: tuple[float, np.ndarray, float] | None) -> np.ndarray:
+        """The known effect of this step's head inputs on the measured head state (scaled)."""
+        (u1, _, _), (u2, _, _) = self._acting(new)
+        g: np.ndarray = self.pair.head.problem.models[0].Bd @ np.array([u1])
+        if self._late_x is not None:
+            # the first input acts until the switch, the second after it (theory §8.6)
+            g = g + self._late_x.Bd @ np.array([u2 - u1])
+        return g
+
+    def _acting_y(self, new: tuple[float, np.ndarray, float] | None, seg: int) -> np.ndarray:
+        """The known effect of this step's beam inputs and head force (scaled)."""
+        (_, y1, f1), (_, y2, f2) = self._acting(new)
+        my = self.pair.beam.problem.models[seg]
+        g: np.ndarray = my.Bd @ y1 + my.Bd_known[:, 0] * f1
+        if self._late_y is not None:
+            ly = self._late_y[seg]
+            g = g + ly.Bd @ (y2 - y1) + ly.Bd_known[:, 0] * (f2 - f1)
+        return g
 
     @staticmethod
     def _head_reading(fb: Feedback) -> np.ndarray:
@@ -305,13 +340,15 @@ class BoundedErrorMPC:
         # with delay the reference acceleration acting now is a state and the known input is
         # the previewed one of the next sample, which the input chosen now meets (theory §8.5)
         d = self._lead
-        # the pending reference acceleration: a(k) acting over this whole sample (one sample of
-        # delay), or a(k - 1) acting until the switch (a fraction)
-        a_pend = k if self.fraction == 0 else k - 1
-        ax_p = float(self.a_x[a_pend]) if a_pend >= 0 else 0.0
-        ay_p = float(self.a_y[a_pend]) if a_pend >= 0 else 0.0
-        if self.delay:
-            zx = np.append(zx, [self._pend_x, ax_p])
+        # each layer's reference acceleration: a(k) acting over this whole sample (one sample of
+        # delay); a(k - 1) acting until the switch (a fraction); a(k - 1) and a(k) for the two
+        # layers of a whole sample plus a fraction
+        n = self.delay
+        a_idx = [k - n + j + d for j in range(n)]
+        ax_p = [float(self.a_x[i]) if i >= 0 else 0.0 for i in a_idx]
+        ay_p = [float(self.a_y[i]) if i >= 0 else 0.0 for i in a_idx]
+        for (px, _, _), a in zip(self._queue, ax_p, strict=True):
+            zx = np.append(zx, [px, a])
         seg = self.grid.segment_of(fb.x_m)
         tx = self._ff_x[k + d : k + d + N] if self.feedforward else None
         rx = self.mpc_x.step(zx, self.a_x[k + d : k + d + N], u_target=tx)
@@ -321,8 +358,8 @@ class BoundedErrorMPC:
         ty = self._beam_target(k, seg, f_prev) if self.feedforward else None
         zy = beam_state(yd, vy, fb.y_N, float(xi_y[1]) * MM_S, fb.theta, float(xi_y[3]) * MM_S,
                         cp.d)
-        if self.delay:
-            zy = np.concatenate([zy, self._pend_y, [ay_p, self._f_pend]])
+        for (_, py, pf), a in zip(self._queue, ay_p, strict=True):
+            zy = np.concatenate([zy, py, [a, pf]])
         ry = self.mpc_y.step(zy, a_prev_y, segment=seg, u_target=ty)
         u = np.array([ix, float(ry.u[0]), float(ry.u[1])])
         events: list[str] = []
@@ -376,19 +413,11 @@ class BoundedErrorMPC:
         # residual of the measured state: next measured state minus the model's prediction from
         # this one, with the inputs sent (what a machine's log can compute)
         xi_x, xi_y = self.est_x.state, self.est_y.state
+        new = (ix, iy.copy(), f0)
+        g_x = self._acting_x(new)
+        g_y = self._acting_y(new, seg)
         if self.delay:
-            # what acted during the step: last step's commands and its predicted head force
-            ix_a, iy_a, f_a = self._pend_x, self._pend_y.copy(), self._f_pend
-            self._pend_x, self._pend_y, self._f_pend = ix, iy.copy(), f0
-        else:
-            ix_a, iy_a, f_a = ix, iy, f0
-        g_x = mx.Bd @ np.array([ix_a])
-        g_y = my.Bd @ iy_a + my.Bd_known[:, 0] * f_a
-        if self._late_x is not None and self._late_y is not None:
-            # the pending inputs acted until the switch, the new ones after it
-            lx, ly = self._late_x, self._late_y[seg]
-            g_x = g_x + lx.Bd @ (np.array([ix]) - ix_a)
-            g_y = g_y + ly.Bd @ (iy - iy_a) + ly.Bd_known[:, 0] * (f0 - f_a)
+            self._queue = self._queue[1:] + [new]
         r_x = self.est_x.advance(mx, self._head_reading(fb_next), g_x) - mx.Ad @ xi_x - g_x
         r_y = self.est_y.advance(my, self._beam_reading(fb_next), g_y) - my.Ad @ xi_y - g_y
         self._next_k = fb_next.k

@@ -37,6 +37,7 @@ __all__ = [
     "delayed_problem",
     "fractional_contract_rows",
     "head_problem_for",
+    "one_sample_more",
 ]
 
 
@@ -113,6 +114,55 @@ def delayed_problem(problem: AxisProblem, delayed_known: tuple[int, ...] | None 
     )
 
 
+def one_sample_more(problem: AxisProblem) -> AxisProblem:
+    """A delayed problem delayed by one more whole sample: a second layer of pending inputs
+    (the inputs chosen last sample, queued) as states (a whole sample plus a fraction, theory
+    §8.6).
+
+    The input chosen at ``k`` is the inner problem's input at ``k + 1``: the inner systems are
+    delayed by a whole sample (:func:`invariant_sets.delay.with_input_delay` with every known
+    input fixed a sample ahead, so their mixed rows, the contract at the four instants, move onto
+    the state), and the inner witness is applied to the one-step prediction.
+
+    Parameters
+    ----------
+    problem : AxisProblem
+        A problem with one layer of pending inputs (:func:`delayed_problem`).
+
+    Raises
+    ------
+    ValueError
+        For a problem without exactly one layer.
+    """
+    if problem.delay != 1 or problem.inner is not None:
+        raise ValueError(f"problem: {problem.delay} layers of pending inputs; allowed: one")
+    base = problem.systems
+    dl = tuple(range(base[0].E_a.shape[1]))
+    systems = tuple(with_input_delay(s, dl) for s in base)
+    n = base[0].F.shape[0]
+    extra = systems[0].F.shape[0] - n
+
+    def padded(A: np.ndarray) -> np.ndarray:
+        return np.hstack([A, np.zeros((A.shape[0], extra))])
+
+    P_A, P_b = pending_rows(base[0], dl)
+    m0 = problem.models[0]
+    known = [m0.known_names[i] for i in problem.delayed_known]
+    known_u = [m0.known_units[i] for i in problem.delayed_known]
+    names = tuple(f"{u} queued" for u in m0.input_names) + tuple(f"{k} queued" for k in known)
+    units = tuple(m0.input_units) + tuple(known_u)
+    K, K_a = delayed_witness(base[0], problem.K, problem.K_a, dl)
+    return dataclasses.replace(
+        problem, systems=systems, inner=problem, base_systems=base, delayed_known=dl, delay=2,
+        S_A=np.vstack([padded(problem.S_A), P_A]), S_b=np.concatenate([problem.S_b, P_b]),
+        C_A=padded(problem.C_A), C_b=problem.C_b, K=K, K_a=K_a,
+        segment_S=tuple((np.vstack([padded(A), P_A]), np.concatenate([b, P_b]))
+                        for A, b in problem.segment_S),
+        extra_names=problem.extra_names + names, extra_units=problem.extra_units + units,
+        info=problem.info | {"delay_samples": 1},
+    )
+
+
 def fractional_contract_rows(model: AxisModel, d: float, fraction: float
                              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``d * theta_ddot`` at the four instants of a sample split by a fractional delay (nominal,
@@ -170,7 +220,8 @@ def delay_samples(machine: Machine) -> int:
     Raises
     ------
     NotCertifiableError
-        For a delay of more than one sample (not modelled; a fraction is judged, not modelled).
+        For a delay of more than one whole sample (not modelled; one sample plus a fraction
+        is, with :func:`delay_fraction`).
     """
     n = int(machine.uncertainty.delay.samples)
     if n > 1:
@@ -181,21 +232,15 @@ def delay_samples(machine: Machine) -> int:
 
 def delay_fraction(machine: Machine) -> float:
     """The fraction of a sample of computation delay the sets are computed for (0 or in
-    ``(0, 1)``; docs/theory.md §8.6).
+    ``(0, 1)``, on top of :func:`delay_samples`; docs/theory.md §8.6).
 
     Raises
     ------
     NotCertifiableError
-        For a whole sample plus a fraction (it needs two pending inputs; not modelled).
+        For more than one whole sample (see :func:`delay_samples`).
     """
-    delay = machine.uncertainty.delay
-    if delay.fraction > 0 and delay.samples > 0:
-        raise NotCertifiableError(
-            f"uncertainty.delay = {delay.samples} samples + {delay.fraction:g}: a whole sample "
-            "plus a fraction is not modelled (allowed: samples 0 or 1 without a fraction, or "
-            "samples 0 with a fraction in [0, 1); latching the output to the next sample makes "
-            "it samples = 2)")
-    return float(delay.fraction)
+    delay_samples(machine)
+    return float(machine.uncertainty.delay.fraction)
 
 
 def _fractional_contract(pb: AxisProblem, cp: ControlParams) -> AxisProblem:
@@ -216,12 +261,13 @@ def head_problem_for(
     e_meas: float, delay: int = 0, fraction: float = 0.0,
 ) -> AxisProblem:
     """:func:`head_problem` with the scenario's head-axis reference limits and budget; with
-    ``delay`` 1 (or a ``fraction`` of a sample, ``delay`` 0) the pending input and the
-    reference acceleration acting now are states."""
+    ``delay`` 1 (or a ``fraction`` of a sample on top of ``delay`` 0 or 1) the pending input
+    and the reference acceleration acting now are states (one layer more for ``1 + f``)."""
     pb = head_problem(sm.cp, sm.bank.head, alloc, scenario.feed.v_max[0],
                       scenario.feed.a_max[0], budget.head_box, e_meas)
     if fraction:
-        return delayed_problem(pb, fraction=fraction)
+        pf = delayed_problem(pb, fraction=fraction)
+        return one_sample_more(pf) if delay else pf
     return delayed_problem(pb) if delay else pb
 
 
@@ -233,12 +279,14 @@ def beam_problem_for(
     """:func:`beam_problem` with the scenario's beam-axis limits, contract and budget; with
     ``delay`` 1 the pending inputs, the reference acceleration and the head force acting now
     (the head force fixed by the head's pending input) are states; ``previous`` as in
-    :func:`beam_problem`. With a ``fraction`` (``delay`` 0) the same states, the contract at
-    the four instants of the split sample (:func:`fractional_contract_rows`)."""
+    :func:`beam_problem`. With a ``fraction`` (on top of ``delay`` 0 or 1) the same states
+    (one layer more for ``1 + f``), the contract at the four instants of the split sample
+    (:func:`fractional_contract_rows`)."""
     st = scenario.sets
     pb = beam_problem(sm.cp, sm.bank, alloc, scenario.feed.v_max[1], scenario.feed.a_max[1],
                       f_bar, st.w_contract, budget.beam_box, e_meas, previous, fraction)
     pb = dataclasses.replace(pb, merge_loss=st.merge_loss)
     if fraction:
-        return _fractional_contract(delayed_problem(pb, fraction=fraction), sm.cp)
+        pf = _fractional_contract(delayed_problem(pb, fraction=fraction), sm.cp)
+        return one_sample_more(pf) if delay else pf
     return delayed_problem(pb) if delay else pb

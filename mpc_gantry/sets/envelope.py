@@ -173,15 +173,15 @@ def scenario_budget(scenario: SetScenario, machine: Machine, sm: ScenarioModels)
     errs = (0.0, 0.0, 0.0)
     f_err = 0.0
     delay = delay_samples(machine)
-    # a fraction f: the head force the beam sees is fixed from the speed measured at k and acts
-    # until k + 1 + f, and nothing is predicted (theory §8.6)
+    # a fraction f: the head force the beam sees is fixed from the speed measured at k (or, with
+    # a whole sample more, predicted for k + 1) and acts for (1 + f) Ts after it (theory §8.6)
     fraction = delay_fraction(machine)
     hold = 1.0 + fraction
     for _ in range(50):
         env = apriori_envelope(scenario, sm, e_meas, errs, f_err, hold)
         budget = force_budget(sm.cp, machine.uncertainty, env, scenario.sets.safety_factor)
         need = speed_errors(sm, budget, e_meas)
-        f_need = head_force_prediction_error(sm, budget, e_meas) if delay and not fraction else 0.0
+        f_need = head_force_prediction_error(sm, budget, e_meas) if delay else 0.0
         if all(n <= a for n, a in zip(need, errs, strict=True)) and f_need <= f_err:
             return budget
         f_err = max(f_err, f_need * (1.0 + SPEED_ERROR_ROUNDING))

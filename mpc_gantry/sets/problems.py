@@ -247,8 +247,9 @@ class AxisProblem:
     gain_design : GainDesign or None
         How to redesign the witness when ``K`` does not give an inner set (None: use ``K``).
     delay : int
-        Samples of input delay the systems include (0 or 1): the state is then
-        ``(z, pending inputs, pending delayed known inputs)`` (:func:`delayed_problem`).
+        Layers of pending inputs the systems include (0, 1, or 2 for a whole sample plus a
+        fraction): the state is then ``(z, pending inputs, pending delayed known inputs, ...)``
+        (:func:`~mpc_gantry.sets.delayed.delayed_problem`).
     delayed_known : tuple of int
         Known-input columns of the undelayed models fixed one sample before they act (with
         delay: all of them, the reference acceleration and the beam's head force).
@@ -268,6 +269,10 @@ class AxisProblem:
         per-segment sets of docs/theory.md §7.2); empty for the head.
     merge_loss : float or None
         The cap on merging the models' rows of a common inner set (``sets.merge_loss``).
+    inner : AxisProblem or None
+        With two layers (a whole sample plus a fraction): the fractional problem that the
+        second layer delays by one more sample (its witness is the inner one's, applied to the
+        one-step prediction); None otherwise.
     """
 
     axis: str
@@ -291,6 +296,7 @@ class AxisProblem:
     switch_systems: tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...] = ()
     segment_S: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
     merge_loss: float | None = None
+    inner: AxisProblem | None = None
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -309,7 +315,10 @@ class AxisProblem:
 
     @property
     def modelled_delay(self) -> float:
-        """The computation delay the systems model [samples]: ``delay``, or the fraction."""
+        """The computation delay the systems model [samples]: ``delay`` whole samples, or the
+        fraction, or one sample plus the fraction."""
+        if self.inner is not None:
+            return self.inner.modelled_delay + 1.0
         return self.delay_fraction if self.delay_fraction > 0 else float(self.delay)
 
     def witness_of(self, i: int, K: np.ndarray, K_a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -318,6 +327,9 @@ class AxisProblem:
         to the prediction at the switch with a fraction)."""
         if self.delay == 0:
             return K, K_a
+        if self.inner is not None:
+            K1, K_a1 = self.inner.witness_of(i, K, K_a)
+            return delayed_witness(self.base_systems[i], K1, K_a1, self.delayed_known)
         sw = self.switch_systems[i] if self.switch_systems else None
         return delayed_witness(self.base_systems[i], K, K_a, self.delayed_known, to_switch=sw)
 

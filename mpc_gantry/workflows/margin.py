@@ -97,7 +97,7 @@ def robustness_margin(
     InputError
         Nothing declared to scale, or a bad ``rel_tol``/``lambda_max``.
     NotCertifiableError
-        A declared delay the sets do not model (a whole sample plus a fraction). The declared
+        A declared delay the sets do not model (more than one whole sample). The declared
         delay, whole or fractional, is modelled in every trial and is not scaled (it is
         structural).
     """
@@ -115,7 +115,7 @@ def robustness_margin(
                          "declares none: its margin is unbounded)", sc.source_file or None)
     from mpc_gantry.sets.delayed import delay_fraction
 
-    delay_fraction(machine)  # refuses a whole sample plus a fraction before any trial
+    delay_fraction(machine)  # refuses an unmodelled delay before any trial
     say = progress or (lambda msg: None)
     n = 0
 
