@@ -128,3 +128,32 @@ def test_the_merge_cap_reaches_the_beam_problem_and_only_it(data_dir, tmp_path):
     assert beam_problem_for(sc, sm, alloc, 100.0, budget, e_meas, 1).merge_loss == 0.5
     # the head has one model: nothing to merge
     assert head_problem_for(sc, sm, alloc, budget, e_meas, 1).merge_loss is None
+
+
+def test_an_envelope_hint_is_kept_only_when_the_sets_it_gives_stay_inside_it(pairs, tmp_path):
+    """The margin search starts each trial from the extents of a nearby certified pair. A hint
+    the sets stay inside gives a smaller W in one computation and passes the same check as a
+    budget round; a hint they leave is dropped, and the pair is the one without it."""
+    sc, m, before = pairs[0]
+    assert before.budget is not None
+    sm = scenario_models(sc, m)
+    near = budget_over_sets(m, sm, before.budget, before.head, before.beam, 0.05).envelope
+    hinted = compute_pair(sc, m, envelope_hint=near)
+    assert hinted.budget is not None and hinted.consistency.ok
+    assert hinted.budget.envelope.source == "a guess checked against the computed sets"
+    assert hinted.budget.total("y.F_d1") < 0.7 * before.budget.total("y.F_d1")
+    assert hinted.beam.verification["passed"] and hinted.head.verification["passed"]
+    # a guess far below what the sets reach: they leave it, so it is dropped
+    low = dataclasses.replace(near, x_dot=0.1 * near.x_dot, y_dot=0.1 * near.y_dot,
+                              theta_dot=0.1 * near.theta_dot)
+    dropped = compute_pair(sc, m, envelope_hint=low)
+    assert dropped.budget is not None
+    assert dropped.budget.envelope.source == before.budget.envelope.source
+    assert dropped.bounds.euclidean == pytest.approx(before.bounds.euclidean, rel=1e-12)
+    # stored and loaded, the hinted pair keeps the W it was computed for, checked again
+    d = tmp_path / "hinted"
+    save_pair(hinted, d, sc, m)
+    loaded = load_pair(d, sc, m)
+    assert loaded.budget is not None and loaded.consistency.ok
+    assert loaded.budget.total("y.F_d1") == pytest.approx(hinted.budget.total("y.F_d1"),
+                                                          rel=1e-12)

@@ -378,10 +378,13 @@ def _pair_from(directory: str | Path, scenario: SetScenario, machine: Machine,
     sm = scenario_models(scenario, machine)
     alloc = Allocation(**meta["allocation"])
     budget = scenario_budget(scenario, machine, sm)
-    if scenario.sets.budget_rounds > 0:
-        # the stored envelope is only an input: the sets are verified for the W it gives and
-        # the fixed-point check below recomputes, from the sets' arrays, that it covers them
-        stored = meta.get("budget_envelope")
+    stored = meta.get("budget_envelope")
+    if scenario.sets.budget_rounds > 0 or (
+            isinstance(stored, dict) and stored.get("source") != budget.envelope.source):
+        # budget rounds (or an envelope hint) bound the budget over an envelope the scenario
+        # alone does not give back. The stored envelope is only an input: the sets are verified
+        # for the W it gives and the fixed-point check below recomputes, from the sets' arrays,
+        # that it covers them
         if not isinstance(stored, dict):
             raise _stale(directory, "set bank without the envelope its budget rounds used")
         try:

@@ -13,6 +13,7 @@ existence trials of the tolerance search (``verify_sets=False``), which never st
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -33,7 +34,7 @@ from invariant_sets import (
 from mpc_gantry.errors import InputError, NotCertifiableError
 from mpc_gantry.machine.parameters import Machine
 from mpc_gantry.models.budget import Allocation, CertifiedBounds, certified_bounds
-from mpc_gantry.models.force_budget import CHANNELS, ForceBudget
+from mpc_gantry.models.force_budget import CHANNELS, Envelope, ForceBudget, force_budget
 from mpc_gantry.models.lti import MM_S, UM, SegmentGrid
 
 from .consistency import (
@@ -504,6 +505,7 @@ def compute_pair(
     progress: Callable[[str], object] | None = None,
     verify_sets: bool = True,
     n_jobs: int = 1,
+    envelope_hint: Envelope | None = None,
 ) -> SetPair:
     """Compute, verify and cross-check the head and beam sets of a scenario.
 
@@ -523,6 +525,11 @@ def compute_pair(
     n_jobs : int
         Worker processes over the segments of per-segment beam sets (joblib); the pair does not
         depend on it.
+    envelope_hint : Envelope, optional
+        A guess of the sets' speeds, angle and rate (the extents of a nearby pair: the margin
+        search passes the last certified trial's). The budget is bounded over it (never beyond
+        the constraints' envelope) and the sets computed for that W are kept only when they pass
+        the fixed-point check; otherwise the pair is computed without the hint.
 
     Raises
     ------
@@ -538,8 +545,16 @@ def compute_pair(
     sm = scenario_models(scenario, machine)
     grid = sm.grid
     e_meas, budget, alloc = scenario_allocation(scenario, machine, sm, eps_x, eps_y)
-    head, beam = _sets_for(scenario, machine, sm, alloc, budget, e_meas, verify_sets, n_jobs, say)
-    consistency, bounds = pair_evidence(machine, sm, budget, head, beam)
+    hinted = None
+    if envelope_hint is not None:
+        hinted = _hinted(machine, sm, budget, alloc, envelope_hint, scenario, e_meas,
+                         verify_sets, n_jobs, say)
+    if hinted is not None:
+        head, beam, budget, consistency, bounds = hinted
+    else:
+        head, beam = _sets_for(scenario, machine, sm, alloc, budget, e_meas, verify_sets, n_jobs,
+                               say)
+        consistency, bounds = pair_evidence(machine, sm, budget, head, beam)
     if not consistency.ok:
         bad = [k for k, c in consistency.checks.items() if not c["ok"]]
         raise NotCertifiableError(
@@ -576,6 +591,31 @@ def compute_pair(
         grid=grid,
         budget=budget,
     )
+
+
+def _hinted(
+    machine: Machine, sm: ScenarioModels, budget: ForceBudget, alloc: Allocation,
+    hint: Envelope, scenario: SetScenario, e_meas: float, verify_sets: bool, n_jobs: int,
+    say: Callable[[str], object],
+) -> tuple[AxisSet, AxisSet, ForceBudget, Consistency, CertifiedBounds] | None:
+    """The pair for the budget over a guessed envelope, or None when its sets do not exist or
+    fail the fixed-point check (the guess is only a starting point: the check decides)."""
+    used = budget.envelope
+    env = dataclasses.replace(used, source="a guess checked against the computed sets", **{
+        k: min(getattr(used, k), getattr(hint, k)) for k in ("x_dot", "y_dot", "theta",
+                                                              "theta_dot")})
+    guessed = force_budget(sm.cp, machine.uncertainty, env, budget.safety_factor)
+    try:
+        head, beam = _sets_for(scenario, machine, sm, alloc, guessed, e_meas, verify_sets,
+                               n_jobs, say)
+    except NotCertifiableError as exc:
+        say(f"envelope hint: {exc}; computed without it")
+        return None
+    consistency, bounds = pair_evidence(machine, sm, guessed, head, beam)
+    if not consistency.ok:
+        say("envelope hint: the sets leave the guessed envelope; computed without it")
+        return None
+    return head, beam, guessed, consistency, bounds
 
 
 def _sets_for(

@@ -30,6 +30,10 @@ __all__ = ["load_uncertainty_file", "robustness_margin"]
 #: Smallest scale the search goes down to before it reports lambda* = 0.
 LAMBDA_FLOOR = 1.0 / 64.0
 
+#: Room the envelope hint of a trial leaves above the extents of the largest certified trial's
+#: sets (a larger box gives somewhat larger sets; a hint they leave is dropped for that trial).
+HINT_ROOM = 0.05
+
 
 def load_uncertainty_file(path: str | Path) -> dict[str, Any]:
     """Read a TOML file holding an ``[uncertainty]`` table (a declared box to evaluate).
@@ -62,6 +66,38 @@ def _scaled(machine: Machine, lam: float) -> Machine:
     return machine.with_uncertainty(machine.uncertainty.scaled(lam), machine.uncertainty_table)
 
 
+class _Trials:
+    """The margin search's trials: ``trials(lam)`` is the pair at ``lam`` times the declared
+    uncertainty, or None. Each trial after the first certified one starts from the extents of
+    the largest certified trial's sets (with :data:`HINT_ROOM`), checked by its own fixed-point
+    check (theory §5.4)."""
+
+    def __init__(self, sc: Scenario, machine: Machine, sm: Any,
+                 say: Callable[[str], None]) -> None:
+        self.sc, self.machine, self.sm, self.say = sc, machine, sm, say
+        self.n = 0
+        self.best: tuple[float, Any, Machine] | None = None
+
+    def __call__(self, lam: float, verify: bool = False) -> Any:
+        from mpc_gantry.sets import compute_pair
+        from mpc_gantry.sets.consistency import budget_over_sets
+
+        self.n += 1
+        self.say(f"trial lambda = {lam:.4g}")
+        scaled = _scaled(self.machine, lam)
+        hint = None
+        if self.best is not None:
+            _, p, m = self.best
+            hint = budget_over_sets(m, self.sm, p.budget, p.head, p.beam, HINT_ROOM).envelope
+        try:
+            pair = compute_pair(self.sc, scaled, verify_sets=verify, envelope_hint=hint)
+        except NotCertifiableError:
+            return None
+        if self.best is None or lam >= self.best[0]:
+            self.best = (lam, pair, scaled)
+        return pair
+
+
 def robustness_margin(
     scenario: Scenario | str,
     uncertainty: dict[str, Any] | None = None,
@@ -89,8 +125,11 @@ def robustness_margin(
     -------
     dict
         ``lambda_star`` (verified), ``bracket``, ``capped`` (True when ``lambda_max`` was
-        reached), ``trials``, the certified bounds at ``lambda_star``, and the dominant budget
-        term of each channel at the declared box (``lambda = 1``).
+        reached), ``trials``, the certified bounds at ``lambda_star`` (with the envelope its
+        budget was bounded over: each trial after the first certified one starts from the
+        extents of the largest certified trial's sets, with :data:`HINT_ROOM`, and keeps that
+        budget only when its sets pass the fixed-point check), and the dominant budget term of
+        each channel at the declared box (``lambda = 1``).
 
     Raises
     ------
@@ -101,7 +140,6 @@ def robustness_margin(
         delay, whole or fractional, is modelled in every trial and is not scaled (it is
         structural).
     """
-    from mpc_gantry.sets import compute_pair
     from mpc_gantry.sets.envelope import scenario_budget
     from mpc_gantry.sets.problems import scenario_models
 
@@ -117,16 +155,8 @@ def robustness_margin(
 
     delay_fraction(machine)  # refuses an unmodelled delay before any trial
     say = progress or (lambda msg: None)
-    n = 0
-
-    def ok(lam: float, verify: bool = False) -> Any:
-        nonlocal n
-        n += 1
-        say(f"trial lambda = {lam:.4g}")
-        try:
-            return compute_pair(sc, _scaled(machine, lam), verify_sets=verify)
-        except NotCertifiableError:
-            return None
+    sm = scenario_models(sc, machine)
+    ok = _Trials(sc, machine, sm, say)
 
     lo, hi = 0.0, 1.0
     if ok(1.0) is not None:
@@ -157,7 +187,6 @@ def robustness_margin(
         if pair is None:
             hi, lo = lo, lo * (1.0 - rel_tol)
             lo = 0.0 if lo < LAMBDA_FLOOR else lo
-    sm = scenario_models(sc, machine)
     declared = scenario_budget(sc, machine, sm)
     dominant = {
         axis: {"term": t.term, "value": t.value, "unit": t.unit, "source": t.source}
@@ -168,11 +197,12 @@ def robustness_margin(
         "lambda_star": lo,
         "bracket": [lo, hi if not capped else None],
         "capped": capped,
-        "trials": n,
+        "trials": ok.n,
         "dominant_terms_at_declared_box": dominant,
         "certified": None,
     }
     if pair is not None:
         out["certified"] = {"euclidean_m": pair.bounds.euclidean, "ex_m": pair.bounds.ex,
-                            "ey_m": pair.bounds.ey}
+                            "ey_m": pair.bounds.ey,
+                            "budget_envelope": pair.budget.envelope.source}
     return out
