@@ -4,9 +4,10 @@ side by side in one run.
 Not a test: prints a table and writes ``benchmarks/results/bench_fractional_delay.json``.
 
 The same scenario (the shipped ``yuan2019_circle`` by default: its declared box, the plant drawn
-inside it with bounded noise) is certified cold with three declared computation delays, each on a
-plant with that delay: one whole sample (as shipped), and a computation ending at ``f = 0.3`` and
-``f = 0.7`` of the sample (``delay = { samples = 0, fraction = f }``, docs/theory.md §8.6). For
+inside it with bounded noise) is certified cold with four declared computation delays, each on a
+plant with that delay: one whole sample (as shipped), a computation ending at ``f = 0.3`` and
+``f = 0.7`` of the sample (``delay = { samples = 0, fraction = f }``, docs/theory.md §8.6), and
+one sample plus 0.3 (``samples = 1, fraction = 0.3``: two layers of pending inputs). For
 each: the set sizes and computation times, the online solve times, the certified and achieved
 bounds, W's use, and the baselines' contour errors on the same plant. Only ratios within one run
 mean anything on a shared machine.
@@ -33,16 +34,16 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 
 
-def _with_delay(src: Path, out: Path, fraction: float) -> Path:
-    """The scenario with the computation ending at ``fraction`` of the sample (0: one whole
-    sample, the scenario as it is), declared and on the plant."""
+def _with_delay(src: Path, out: Path, samples: int, fraction: float) -> Path:
+    """The scenario with ``samples + fraction`` of computation delay (``1 + 0``: the scenario as
+    it is), declared and on the plant."""
     text = src.read_text()
-    if fraction > 0:
-        text = re.sub(r'name = "[^"]+"', f'name = "frac{fraction:g}"', text, count=1)
+    if (samples, fraction) != (1, 0.0):
+        text = re.sub(r'name = "[^"]+"', f'name = "delay{samples + fraction:g}"', text, count=1)
         text = re.sub(r"(?m)^input_delay_steps = .*$",
-                      f"input_delay_steps = 0\ninput_delay_fraction = {fraction}", text)
+                      f"input_delay_steps = {samples}\ninput_delay_fraction = {fraction}", text)
         text, n = re.subn(r"(?m)^delay = \{.*\}$",
-                          f'delay = {{ samples = 0, fraction = {fraction}, source = '
+                          f'delay = {{ samples = {samples}, fraction = {fraction}, source = '
                           '"benchmark: the computation ends inside the sample" }', text)
         if n != 1:
             raise SystemExit(f"{src}: no single 'delay = {{...}}' line to replace")
@@ -86,9 +87,10 @@ def main() -> None:
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as tmp:
         t = Path(tmp)
-        for i, (name, f) in enumerate((("one sample", 0.0), ("f = 0.3", 0.3),
-                                       ("f = 0.7", 0.7))):
-            rows.append(_measure(name, _with_delay(src, t / f"d{i}.toml", f), t / f"sets{i}"))
+        for i, (name, ns, f) in enumerate((("one sample", 1, 0.0), ("f = 0.3", 0, 0.3),
+                                           ("f = 0.7", 0, 0.7), ("1 + 0.3", 1, 0.3))):
+            path = _with_delay(src, t / f"d{i}.toml", ns, f)
+            rows.append(_measure(name, path, t / f"sets{i}"))
     head = ("delay", "verdict", "states", "facets", "sets [s]", "cold [s]", "median [us] x/y",
             "p99 [us] x/y", "certified [um]", "of it intra+chord x/y [um]", "achieved [um]",
             "W use", "baselines [um]")

@@ -28,6 +28,7 @@ from .problems import (
     SetScenario,
     beam_problem,
     head_problem,
+    theta_ddot_parts,
 )
 
 __all__ = [
@@ -186,16 +187,9 @@ def fractional_contract_rows(model: AxisModel, d: float, fraction: float
     -------
     Yz, Yu, Ya : ndarray, shapes (4, 9), (4, 2), (4, 2)
     """
-    s = model.plant_scale
-    row = model.Ac[3] * s  # theta_ddot per scaled plant coordinate
-    bu = model.Bc[3]
-    bf = float(model.Bc_known[3, 0])
+    row, bu, bf, Pz = theta_ddot_parts(model)
     early = rediscretised(model, fraction * model.Ts)
     late = rediscretised(model, (1.0 - fraction) * model.Ts)
-    Pz = np.zeros((4, 5))
-    Pz[1, 2] = 1.0
-    Pz[2, 1] = 1.0
-    Pz[3, 3] = 1.0
     # the state at the switch, xi_s = A_e z + B_e u_p + k_e f_p (scaled plant coordinates)
     A_e, B_e, k_e = early.Ad @ Pz, early.Bd, early.Bd_known[:, 0]
     zero2 = np.zeros(2)

@@ -64,6 +64,7 @@ __all__ = [
     "head_force_bound",
     "head_problem",
     "scenario_models",
+    "theta_ddot_parts",
     "theta_ddot_rows",
     "tracking_gain",
 ]
@@ -452,6 +453,35 @@ def head_problem(
     )
 
 
+def theta_ddot_parts(model: AxisModel) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+    """What ``theta_ddot`` is made of in a beam model: its row on the scaled plant state, its
+    input and head-force coefficients, and the map from the reduced state to the plant's.
+
+    Parameters
+    ----------
+    model : AxisModel
+        A beam model.
+
+    Returns
+    -------
+    row : ndarray, shape (4,)
+        ``theta_ddot`` per scaled plant coordinate ``(y_N, y_dot_N, theta, theta_dot)``.
+    bu : ndarray, shape (2,)
+        Per ampere of ``(i_1, i_2)`` [rad/s^2/A].
+    bf : float
+        Per newton of head force [rad/s^2/N].
+    Pz : ndarray, shape (4, 5)
+        Plant state from the reduced one ``(e, theta, y_dot_N, theta_dot, v)`` (``y_N`` does
+        not matter: a zero row).
+    """
+    row = model.Ac[3] * model.plant_scale
+    Pz = np.zeros((4, 5))
+    Pz[1, 2] = 1.0
+    Pz[2, 1] = 1.0
+    Pz[3, 3] = 1.0
+    return row, model.Bc[3], float(model.Bc_known[3, 0]), Pz
+
+
 def theta_ddot_rows(model: AxisModel, d: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``d * theta_ddot`` at the start and at the end of the sample (nominal, no disturbance), as
     affine functions of ``(z, u, a)`` in scaled units; result in [m/s^2].
@@ -467,15 +497,7 @@ def theta_ddot_rows(model: AxisModel, d: float) -> tuple[np.ndarray, np.ndarray,
     -------
     Yz, Yu, Ya : ndarray, shape (2, 5), (2, 2), (2, 2)
     """
-    s = model.plant_scale
-    row = model.Ac[3] * s  # theta_ddot per scaled plant coordinate
-    bu = model.Bc[3]
-    bf = model.Bc_known[3, 0]
-    # plant xi (y, ydot, th, thdot) from z (e, th, ydot, thdot, v): y does not matter (zero column)
-    Pz = np.zeros((4, 5))
-    Pz[1, 2] = 1.0
-    Pz[2, 1] = 1.0
-    Pz[3, 3] = 1.0
+    row, bu, bf, Pz = theta_ddot_parts(model)
     Yz0 = row @ Pz
     Yu0 = bu
     Ya0 = np.array([0.0, bf])
@@ -501,8 +523,7 @@ def _theta_ddot_w_margin(
     switch instant ``f Ts`` is a third one: ``row (r_f(k) - A_f eps(k))``, with ``r_f`` the
     residual of the first ``f Ts`` and ``A_f`` the model over that piece (theory §8.6).
     """
-    s = model.plant_scale
-    row = model.Ac[3] * s  # theta_ddot per scaled plant coordinate
+    row = theta_ddot_parts(model)[0]
     direct = float(np.abs(model.Bc_w[3]) @ w_box)
     kern_now = kernel(model)
     end_now = float(force_support(kern_now, row[None, :], w_box)[0])
