@@ -230,3 +230,19 @@ def test_a_whole_sample_plus_a_fraction_certifies_on_the_plant_with_that_delay(d
     # a whole sample more: the head force is predicted one sample ahead again
     terms = {t["term"]: t for t in s["w_budget"] if t["axis"] == "y.F_d2"}
     assert terms["head force predicted one sample ahead (delay) d bx |r_v|"]["value"] > 0.0
+
+
+@pytest.mark.slow
+def test_a_declared_campaign_gives_its_runs_the_declared_fraction_and_they_certify(data_dir,
+                                                                                   tmp_path):
+    from mpc_gantry.workflows.campaign import CampaignSettings, run_campaign
+    path = _fractional(data_dir / "yuan2019_circle_7seg_declared.toml", tmp_path, "fcamp",
+                       f"samples = 0, fraction = {F}", F)
+    res = run_campaign(str(path), tmp_path / "camp", CampaignSettings(runs=2, seed=3),
+                       cache_dir=tmp_path / "sets")
+    assert len(res.records) == 2
+    for r in res.records:
+        assert r["status"] == "ok", r.get("error")
+        assert (r["spec"]["input_delay_steps"], r["spec"]["input_delay_fraction"]) == (0, F)
+        assert r["outcome"] == "certified", (r["index"], r["causes"], r["reasons"])
+        assert r["max_utilisation"] <= 1.0 and r["max_contour_error_m"] <= r["bound_m"]
