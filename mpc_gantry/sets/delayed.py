@@ -220,7 +220,8 @@ def delay_samples(machine: Machine) -> int:
     n = int(machine.uncertainty.delay.samples)
     if n > 1:
         raise NotCertifiableError(f"uncertainty.delay.samples = {n}: delays of more than one "
-                                  "sample are not modelled (allowed: 0 or 1)")
+                                  "sample are not modelled (allowed: 0 or 1, each with an "
+                                  "optional fraction in [0, 1))")
     return n
 
 
