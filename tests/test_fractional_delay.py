@@ -246,3 +246,29 @@ def test_a_declared_campaign_gives_its_runs_the_declared_fraction_and_they_certi
         assert (r["spec"]["input_delay_steps"], r["spec"]["input_delay_fraction"]) == (0, F)
         assert r["outcome"] == "certified", (r["index"], r["causes"], r["reasons"])
         assert r["max_utilisation"] <= 1.0 and r["max_contour_error_m"] <= r["bound_m"]
+
+
+def test_a_sliced_bank_problem_of_one_sample_plus_a_fraction_keeps_each_models_witness(
+    laser, circle_7seg
+):
+    """A machine bank computes a run of segments from the machine-wide problem sliced to it:
+    model i of the slice must get the witness of model i0 + i of the whole, through both
+    layers (the second layer's witness is its inner problem's)."""
+    from mpc_gantry.sets.delayed import beam_problem_for
+    from mpc_gantry.sets.envelope import scenario_allocation
+    from mpc_gantry.sets.machine_cache import _slice_problem
+    from mpc_gantry.sets.problems import scenario_models
+    sc = load_scenario(circle_7seg)
+    machine = load_scenario_machine(sc)
+    sm = scenario_models(sc, machine)
+    e_meas, budget, alloc = scenario_allocation(sc, machine, sm)
+    whole = beam_problem_for(sc, sm, alloc, 100.0, budget, e_meas, 1, fraction=F)
+    part = _slice_problem(whole, (2, 5))
+    rng = np.random.default_rng(9)
+    K, K_a = rng.normal(size=(2, 5)), rng.normal(size=(2, 2))
+    for i in range(3):
+        got = part.witness_of(i, K, K_a)
+        want = whole.witness_of(2 + i, K, K_a)
+        assert all(np.allclose(g, w, rtol=1e-12, atol=1e-12) for g, w in zip(got, want,
+                                                                            strict=True))
+    assert not np.allclose(whole.witness_of(0, K, K_a)[0], whole.witness_of(2, K, K_a)[0])

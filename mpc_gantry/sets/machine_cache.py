@@ -151,6 +151,8 @@ def _slice_problem(pb: AxisProblem, run: Run) -> AxisProblem:
         segment_S=pb.segment_S[i:j],
         base_systems=pb.base_systems[i:j] if pb.base_systems else (),
         switch_systems=pb.switch_systems[i:j] if pb.switch_systems else (),
+        # a second layer's witness is its inner problem's, model by model: slice it the same way
+        inner=None if pb.inner is None else _slice_problem(pb.inner, run),
         gain_design=None if gd is None else dataclasses.replace(
             gd, model_index=min(max(gd.model_index - i, 0), j - i - 1)),
         info=pb.info | {"machine_segments": [i, j]})
