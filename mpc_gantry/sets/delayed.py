@@ -11,6 +11,7 @@ its declared delay.
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 
@@ -87,31 +88,41 @@ def delayed_problem(problem: AxisProblem, delayed_known: tuple[int, ...] | None 
         switch = tuple((m.F, m.G, m.E_a) for m in early)
     else:
         systems = tuple(with_input_delay(s, delayed_known) for s in base)
-    n = problem.models[0].F.shape[0]
-    extra = systems[0].F.shape[0] - n
-    pad = np.zeros((0, extra))
-
-    def padded(A: np.ndarray) -> np.ndarray:
-        return np.hstack([A, np.zeros((A.shape[0], extra))]) if A.size else pad
-
-    P_A, P_b = pending_rows(base[0], delayed_known)
-    m0 = problem.models[0]
-    names = tuple(f"{u} pending" for u in m0.input_names) + tuple(
-        f"{m0.known_names[i]} pending" for i in delayed_known)
-    units = tuple(m0.input_units) + tuple(m0.known_units[i] for i in delayed_known)
     K, K_a = delayed_witness(base[0], problem.K, problem.K_a, delayed_known,
                              to_switch=switch[0] if switch else None)
     info = problem.info | {"delay_samples": 1 if fraction == 0 else 0}
     if fraction:
         info["delay_fraction"] = fraction
+    return _with_layer(problem, systems, tuple(delayed_known), "pending", tuple(delayed_known),
+                       delay_fraction=float(fraction), switch_systems=switch, K=K, K_a=K_a,
+                       delay=1, info=info)
+
+
+def _with_layer(problem: AxisProblem, systems: tuple[LinearSystem, ...], delayed: tuple[int, ...],
+                tag: str, known: tuple[int, ...], **changes: Any) -> AxisProblem:
+    """``problem`` on ``systems``, which carry one more layer of pending inputs (and of the
+    known inputs ``delayed`` of ``problem.systems``, named after the models' ``known``
+    columns) as states: its constraints padded for the new states, the new states' boxes
+    (:func:`~invariant_sets.delay.pending_rows`) added, their names tagged ``tag``."""
+    base = problem.systems
+    extra = systems[0].F.shape[0] - base[0].F.shape[0]
+
+    def padded(A: np.ndarray) -> np.ndarray:
+        return np.hstack([A, np.zeros((A.shape[0], extra))])
+
+    P_A, P_b = pending_rows(base[0], delayed)
+    m0 = problem.models[0]
+    names = tuple(f"{u} {tag}" for u in m0.input_names) + tuple(
+        f"{m0.known_names[i]} {tag}" for i in known)
+    units = tuple(m0.input_units) + tuple(m0.known_units[i] for i in known)
     return dataclasses.replace(
-        problem, systems=systems, delay_fraction=float(fraction), switch_systems=switch,
+        problem, systems=systems, base_systems=base, delayed_known=delayed,
         S_A=np.vstack([padded(problem.S_A), P_A]), S_b=np.concatenate([problem.S_b, P_b]),
-        C_A=padded(problem.C_A), C_b=problem.C_b, K=K, K_a=K_a,
+        C_A=padded(problem.C_A),
         segment_S=tuple((np.vstack([padded(A), P_A]), np.concatenate([b, P_b]))
                         for A, b in problem.segment_S),
-        delay=1, delayed_known=tuple(delayed_known), base_systems=base,
-        extra_names=names, extra_units=units, info=info,
+        extra_names=problem.extra_names + names, extra_units=problem.extra_units + units,
+        **changes,
     )
 
 
@@ -140,28 +151,9 @@ def one_sample_more(problem: AxisProblem) -> AxisProblem:
     base = problem.systems
     dl = tuple(range(base[0].E_a.shape[1]))
     systems = tuple(with_input_delay(s, dl) for s in base)
-    n = base[0].F.shape[0]
-    extra = systems[0].F.shape[0] - n
-
-    def padded(A: np.ndarray) -> np.ndarray:
-        return np.hstack([A, np.zeros((A.shape[0], extra))])
-
-    P_A, P_b = pending_rows(base[0], dl)
-    m0 = problem.models[0]
-    known = [m0.known_names[i] for i in problem.delayed_known]
-    known_u = [m0.known_units[i] for i in problem.delayed_known]
-    names = tuple(f"{u} queued" for u in m0.input_names) + tuple(f"{k} queued" for k in known)
-    units = tuple(m0.input_units) + tuple(known_u)
     K, K_a = delayed_witness(base[0], problem.K, problem.K_a, dl)
-    return dataclasses.replace(
-        problem, systems=systems, inner=problem, base_systems=base, delayed_known=dl, delay=2,
-        S_A=np.vstack([padded(problem.S_A), P_A]), S_b=np.concatenate([problem.S_b, P_b]),
-        C_A=padded(problem.C_A), C_b=problem.C_b, K=K, K_a=K_a,
-        segment_S=tuple((np.vstack([padded(A), P_A]), np.concatenate([b, P_b]))
-                        for A, b in problem.segment_S),
-        extra_names=problem.extra_names + names, extra_units=problem.extra_units + units,
-        info=problem.info | {"delay_samples": 1},
-    )
+    return _with_layer(problem, systems, dl, "queued", problem.delayed_known, inner=problem,
+                       K=K, K_a=K_a, delay=2, info=problem.info | {"delay_samples": 1})
 
 
 def fractional_contract_rows(model: AxisModel, d: float, fraction: float
