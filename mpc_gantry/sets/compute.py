@@ -43,6 +43,7 @@ from .consistency import (
     Consistency,
     budget_over_sets,
     check_consistency,
+    extent_fields,
 )
 from .delayed import (
     beam_problem_for,
@@ -545,15 +546,22 @@ def compute_pair(
     sm = scenario_models(scenario, machine)
     grid = sm.grid
     e_meas, budget, alloc = scenario_allocation(scenario, machine, sm, eps_x, eps_y)
+    run = _PairRun(scenario, machine, sm, alloc, e_meas, verify_sets, n_jobs, say)
     hinted = None
     if envelope_hint is not None:
-        hinted = _hinted(machine, sm, budget, alloc, envelope_hint, scenario, e_meas,
-                         verify_sets, n_jobs, say)
+        # the budget over a guess (never beyond the constraints' envelope), kept only when its
+        # sets stay inside the guess: the check decides, the guess is only a starting point
+        used = budget.envelope
+        guess = dataclasses.replace(used, source="a guess checked against the computed sets",
+                                    **extent_fields(used, envelope_hint))
+        guessed = force_budget(sm.cp, machine.uncertainty, guess, budget.safety_factor)
+        hinted = run.checked(guessed, "envelope hint", "computed without it")
+        if hinted is not None:
+            budget = guessed
     if hinted is not None:
-        head, beam, budget, consistency, bounds = hinted
+        head, beam, consistency, bounds = hinted
     else:
-        head, beam = _sets_for(scenario, machine, sm, alloc, budget, e_meas, verify_sets, n_jobs,
-                               say)
+        head, beam = run.sets(budget)
         consistency, bounds = pair_evidence(machine, sm, budget, head, beam)
     if not consistency.ok:
         bad = [k for k, c in consistency.checks.items() if not c["ok"]]
@@ -569,18 +577,10 @@ def compute_pair(
             say(f"budget round {r + 1}: W shrinks by less than {BUDGET_ROUND_GAIN:.0%}; done")
             break
         say(f"budget round {r + 1}: the sets recomputed for the budget over their extents")
-        try:
-            h2, b2 = _sets_for(scenario, machine, sm, alloc, smaller, e_meas, verify_sets, n_jobs,
-                               say)
-        except NotCertifiableError as exc:
-            say(f"budget round {r + 1}: {exc}; the previous round's sets are kept")
+        kept = run.checked(smaller, f"budget round {r + 1}", "the previous round's are kept")
+        if kept is None:
             break
-        c2, bo2 = pair_evidence(machine, sm, smaller, h2, b2)
-        if not c2.ok:
-            say(f"budget round {r + 1}: its sets fail the fixed-point check; the previous "
-                "round's are kept")
-            break
-        head, beam, budget, consistency, bounds = h2, b2, smaller, c2, bo2
+        (head, beam, consistency, bounds), budget = kept, smaller
     return SetPair(
         head=head,
         beam=beam,
@@ -593,55 +593,59 @@ def compute_pair(
     )
 
 
-def _hinted(
-    machine: Machine, sm: ScenarioModels, budget: ForceBudget, alloc: Allocation,
-    hint: Envelope, scenario: SetScenario, e_meas: float, verify_sets: bool, n_jobs: int,
-    say: Callable[[str], object],
-) -> tuple[AxisSet, AxisSet, ForceBudget, Consistency, CertifiedBounds] | None:
-    """The pair for the budget over a guessed envelope, or None when its sets do not exist or
-    fail the fixed-point check (the guess is only a starting point: the check decides)."""
-    used = budget.envelope
-    env = dataclasses.replace(used, source="a guess checked against the computed sets", **{
-        k: min(getattr(used, k), getattr(hint, k)) for k in ("x_dot", "y_dot", "theta",
-                                                              "theta_dot")})
-    guessed = force_budget(sm.cp, machine.uncertainty, env, budget.safety_factor)
-    try:
-        head, beam = _sets_for(scenario, machine, sm, alloc, guessed, e_meas, verify_sets,
-                               n_jobs, say)
-    except NotCertifiableError as exc:
-        say(f"envelope hint: {exc}; computed without it")
-        return None
-    consistency, bounds = pair_evidence(machine, sm, guessed, head, beam)
-    if not consistency.ok:
-        say("envelope hint: the sets leave the guessed envelope; computed without it")
-        return None
-    return head, beam, guessed, consistency, bounds
+@dataclass(frozen=True)
+class _PairRun:
+    """What every set computation of one ``compute_pair`` call shares: only the budget (and so
+    W) differs between the first computation, an envelope hint and the budget rounds."""
 
+    scenario: SetScenario
+    machine: Machine
+    sm: ScenarioModels
+    alloc: Allocation
+    e_meas: float
+    verify_sets: bool
+    n_jobs: int
+    say: Callable[[str], object]
 
-def _sets_for(
-    scenario: SetScenario, machine: Machine, sm: ScenarioModels, alloc: Allocation,
-    budget: ForceBudget, e_meas: float, verify_sets: bool, n_jobs: int,
-    say: Callable[[str], object],
-) -> tuple[AxisSet, AxisSet]:
-    """The head set, then the beam set (common, or per segment when no common one exists)."""
-    st = scenario.sets
-    cp, grid = sm.cp, sm.grid
-    say("head-axis set")
-    delay, frac = delay_samples(machine), delay_fraction(machine)
-    head = compute_axis(head_problem_for(scenario, sm, alloc, budget, e_meas, delay, frac),
-                        st.algorithm, st.grow_iterations, verify_sets)
-    f_bar = head_force_bound(cp, head.extents["x_dot_m"] * MM_S)
-    say(f"beam-axes set ({grid.count} segment models)")
-    bp = beam_problem_for(scenario, sm, alloc, f_bar, budget, e_meas, delay, fraction=frac)
-    try:
-        beam = compute_axis(bp, st.algorithm, st.grow_iterations, verify_sets)
-    except NotCertifiableError as exc:
-        # one set for every segment model is empty over this head range: per-segment sets whose
-        # hand-over between neighbours is verified (docs/theory.md §7.2)
-        check_crossing(grid, head.extents["x_dot_m"] * MM_S, scenario.Ts, e_meas)
-        say(f"no common beam set ({exc}); per-segment sets with verified hand-overs")
-        beam = compute_segmented_axis(bp, verify_sets, common_failure=str(exc), n_jobs=n_jobs)
-    return head, beam
+    def sets(self, budget: ForceBudget) -> tuple[AxisSet, AxisSet]:
+        """The head set, then the beam set (common, or per segment when no common one
+        exists), for the W of ``budget``."""
+        sc, st, sm, say = self.scenario, self.scenario.sets, self.sm, self.say
+        cp, grid = sm.cp, sm.grid
+        say("head-axis set")
+        delay, frac = delay_samples(self.machine), delay_fraction(self.machine)
+        head = compute_axis(
+            head_problem_for(sc, sm, self.alloc, budget, self.e_meas, delay, frac),
+            st.algorithm, st.grow_iterations, self.verify_sets)
+        f_bar = head_force_bound(cp, head.extents["x_dot_m"] * MM_S)
+        say(f"beam-axes set ({grid.count} segment models)")
+        bp = beam_problem_for(sc, sm, self.alloc, f_bar, budget, self.e_meas, delay,
+                              fraction=frac)
+        try:
+            beam = compute_axis(bp, st.algorithm, st.grow_iterations, self.verify_sets)
+        except NotCertifiableError as exc:
+            # one set for every segment model is empty over this head range: per-segment sets
+            # whose hand-over between neighbours is verified (docs/theory.md §7.2)
+            check_crossing(grid, head.extents["x_dot_m"] * MM_S, sc.Ts, self.e_meas)
+            say(f"no common beam set ({exc}); per-segment sets with verified hand-overs")
+            beam = compute_segmented_axis(bp, self.verify_sets, common_failure=str(exc),
+                                          n_jobs=self.n_jobs)
+        return head, beam
+
+    def checked(self, budget: ForceBudget, what: str, instead: str
+                ) -> tuple[AxisSet, AxisSet, Consistency, CertifiedBounds] | None:
+        """The sets for ``budget`` with their evidence, or None (said as ``what``: ...;
+        ``instead``) when they do not exist or fail the fixed-point check against it."""
+        try:
+            head, beam = self.sets(budget)
+        except NotCertifiableError as exc:
+            self.say(f"{what}: {exc}; {instead}")
+            return None
+        consistency, bounds = pair_evidence(self.machine, self.sm, budget, head, beam)
+        if not consistency.ok:
+            self.say(f"{what}: its sets fail the fixed-point check; {instead}")
+            return None
+        return head, beam, consistency, bounds
 
 
 def pair_evidence(machine: Machine, sm: ScenarioModels, budget: ForceBudget, head: AxisSet,

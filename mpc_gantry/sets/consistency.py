@@ -24,8 +24,11 @@ __all__ = [
     "BUDGET_ROUND_GAIN",
     "BUDGET_ROUND_ROOM",
     "Consistency",
+    "EXTENT_FIELDS",
     "budget_over_sets",
     "check_consistency",
+    "extent_fields",
+    "sets_envelope",
     "set_envelope",
 ]
 
@@ -67,6 +70,40 @@ class Consistency:
         return all(c["ok"] for c in self.checks.values())
 
 
+#: The envelope's fields the sets' extents give (the rest is geometry, contract and timing).
+EXTENT_FIELDS = ("x_dot", "y_dot", "theta", "theta_dot")
+
+
+def extent_fields(used: Envelope, guess: Envelope, room: float = 0.0) -> dict[str, Any]:
+    """The extent fields of ``guess`` with relative ``room``, never beyond ``used``'s
+    (:data:`EXTENT_FIELDS`; for :func:`dataclasses.replace` of an envelope).
+
+    Parameters
+    ----------
+    used : Envelope
+        The envelope a budget was bounded over (the constraints': sound a priori).
+    guess : Envelope
+        Smaller speeds, angle and rate (a nearby pair's extents).
+    room : float
+        Relative room above ``guess`` (dimensionless, >= 0).
+    """
+    return {k: min(getattr(used, k), (1.0 + room) * getattr(guess, k)) for k in EXTENT_FIELDS}
+
+
+def sets_envelope(machine: Machine, sm: ScenarioModels, budget: ForceBudget, head: _Extents,
+                  beam: _Extents, room: float = 0.0) -> Envelope:
+    """The envelope the extents of computed sets imply, with relative ``room`` above them
+    (never beyond the envelope ``budget`` used when ``room`` is set; see
+    :func:`budget_over_sets` for the parameters)."""
+    cp = machine.control_params()
+    e_meas = encoder_error(machine)
+    used = budget.envelope
+    env = set_envelope(used, head, beam, e_meas / cp.L, speed_errors(sm, budget, e_meas))
+    if room:
+        env = dataclasses.replace(env, **extent_fields(used, env, room))
+    return env
+
+
 def budget_over_sets(machine: Machine, sm: ScenarioModels, budget: ForceBudget, head: _Extents,
                      beam: _Extents, room: float = 0.0) -> ForceBudget:
     """The force budget bounded over the extents of computed sets (what the fixed-point check
@@ -87,15 +124,9 @@ def budget_over_sets(machine: Machine, sm: ScenarioModels, budget: ForceBudget, 
         Relative room above the extents (speeds, angle, rate), never beyond the envelope the
         budget used (:data:`BUDGET_ROUND_ROOM` for a budget round; 0 for the check).
     """
-    cp = machine.control_params()
-    e_meas = encoder_error(machine)
-    used = budget.envelope
-    env = set_envelope(used, head, beam, e_meas / cp.L, speed_errors(sm, budget, e_meas))
-    if room:
-        env = dataclasses.replace(env, **{
-            k: min(getattr(used, k), (1.0 + room) * getattr(env, k))
-            for k in ("x_dot", "y_dot", "theta", "theta_dot")})
-    return force_budget(cp, machine.uncertainty, env, budget.safety_factor)
+    env = sets_envelope(machine, sm, budget, head, beam, room)
+    return force_budget(machine.control_params(), machine.uncertainty, env,
+                        budget.safety_factor)
 
 
 def set_envelope(used: Envelope, head: _Extents, beam: _Extents, e_theta: float,

@@ -80,7 +80,7 @@ class _Trials:
 
     def __call__(self, lam: float, verify: bool = False) -> Any:
         from mpc_gantry.sets import compute_pair
-        from mpc_gantry.sets.consistency import budget_over_sets
+        from mpc_gantry.sets.consistency import sets_envelope
 
         self.n += 1
         self.say(f"trial lambda = {lam:.4g}")
@@ -88,7 +88,7 @@ class _Trials:
         hint = None
         if self.best is not None:
             _, p, m = self.best
-            hint = budget_over_sets(m, self.sm, p.budget, p.head, p.beam, HINT_ROOM).envelope
+            hint = sets_envelope(m, self.sm, p.budget, p.head, p.beam, HINT_ROOM)
         try:
             pair = compute_pair(self.sc, scaled, verify_sets=verify, envelope_hint=hint)
         except NotCertifiableError:
