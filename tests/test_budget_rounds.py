@@ -21,11 +21,11 @@ from mpc_gantry.workflows.runs import load_scenario_machine
 from mpc_gantry.workflows.scenario import load_scenario
 
 
-def _rounds(src: Path, tmp: Path, rounds: int | str) -> Path:
-    text = re.sub(r'name = "[^"]+"', f'name = "rounds{rounds}"', src.read_text(), count=1)
-    text = text.replace("[sets]\n", f"[sets]\nbudget_rounds = {rounds}\n", 1)
-    out = tmp / f"rounds{rounds}.toml"
-    out.write_text(text)
+def _with_sets(src: Path, tmp: Path, line: str, name: str = "sets_line") -> Path:
+    """A copy of a scenario named ``name`` with ``line`` added to its ``[sets]`` table."""
+    text = re.sub(r'name = "[^"]+"', f'name = "{name}"', src.read_text(), count=1)
+    out = tmp / f"{name}.toml"
+    out.write_text(text.replace("[sets]\n", f"[sets]\n{line}\n", 1))
     return out
 
 
@@ -35,7 +35,8 @@ def pairs(data_dir, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("rounds")
     out = {}
     for r in (0, 1):
-        sc = load_scenario(_rounds(data_dir / "yuan2019_circle_7seg_declared.toml", tmp, r))
+        sc = load_scenario(_with_sets(data_dir / "yuan2019_circle_7seg_declared.toml", tmp,
+                                      f"budget_rounds = {r}", f"rounds{r}"))
         m = load_scenario_machine(sc)
         out[r] = (sc, m, compute_pair(sc, m))
     return out
@@ -92,13 +93,6 @@ def test_a_stored_pair_of_a_budget_round_reloads_with_its_budget_and_without_it_
     save_pair(dataclasses.replace(pair, budget=None), bare, sc, m)
     with pytest.raises(CacheError, match="envelope its budget rounds used"):
         load_pair(bare, sc, m)
-
-
-def _with_sets(src: Path, tmp: Path, line: str) -> Path:
-    text = re.sub(r'name = "[^"]+"', 'name = "sets_line"', src.read_text(), count=1)
-    out = tmp / "sets_line.toml"
-    out.write_text(text.replace("[sets]\n", f"[sets]\n{line}\n", 1))
-    return out
 
 
 @pytest.mark.parametrize(("line", "field"), [
