@@ -19,7 +19,8 @@ predecessor operator), :mod:`~invariant_sets.rci` (the three algorithms),
 :mod:`~invariant_sets.mrpi` (outer approximation of the minimal RPI set),
 :mod:`~invariant_sets.verify` (the independent verifier, which shares no code with the
 algorithms), :mod:`~invariant_sets.verify_witness` (the facet-by-facet check of a set that comes
-with its linear feedback), :mod:`~invariant_sets.certificate` (files and banks).
+with its linear feedback), :mod:`~invariant_sets.viability` (a proof that *no* RCI set exists:
+a constant disturbance no trajectory holds), :mod:`~invariant_sets.certificate` (files and banks).
 """
 
 from ._version import __version__
@@ -42,6 +43,7 @@ from .switched import SwitchedResult, chain_successors, rpi_switched
 from .system import LinearSystem
 from .verify import VerificationResult, verify_rci
 from .verify_witness import verify_handover_witness, verify_rci_witness
+from .viability import HoldingResult, holding_test, verify_not_held
 
 __all__ = [
     "__version__",
@@ -49,6 +51,7 @@ __all__ = [
     "Certificate",
     "CertificateError",
     "DeadlineExceeded",
+    "HoldingResult",
     "MRPIResult",
     "LinearSystem",
     "Polytope",
@@ -59,6 +62,7 @@ __all__ = [
     "check_certificate",
     "feedforward_gain",
     "grow_rci",
+    "holding_test",
     "load_certificate",
     "lqr_gain",
     "max_rci",
@@ -69,6 +73,7 @@ __all__ = [
     "rpi_switched",
     "save_certificate",
     "verify_handover_witness",
+    "verify_not_held",
     "verify_rci",
     "verify_rci_witness",
     "write_bank",

@@ -527,3 +527,28 @@ def test_a_diverged_run_still_gets_its_fail_report(cert, tmp_path):
     report.validate_summary(d)
     assert d["verdict"] == "FAIL" and d["achieved"]["max_contour_error_m"] is None
     assert 'data-verdict="FAIL"' in html_path.read_text()
+
+
+def test_the_first_box_states_the_margin_and_the_scale_no_controller_can_certify(cert, plots,
+                                                                               tmp_path,
+                                                                               monkeypatch):
+    """The margin search's result (its shape as ``robustness_margin`` returns it) reaches the
+    first box: lambda* and, when the holding test proved one, the ceiling with its reason."""
+    monkeypatch.setattr(report, "make_plots", lambda c: plots)  # the same run's real plots
+    margin = {"lambda_star": 0.354, "bracket": [0.354, 0.386], "capped": False, "trials": 7,
+              "certified": None, "dominant_terms_at_declared_box": {},
+              "ceiling": {"lambda": 2.38, "bracket": [2.18, 2.38], "tests": 7,
+                          "proof": {"proven": True, "axis": "y", "reason":
+                                    "no beam trajectory holds a constant disturbance of W: "
+                                    "the contract on d theta_ddot (99%)"}}}
+    with_margin = dataclasses.replace(cert, margin=margin)
+    with_margin.runs = getattr(cert, "runs", {})
+    html_path, json_path = report.write_report(with_margin, tmp_path / "out")
+    d = json.loads(json_path.read_text())
+    report.validate_summary(d)
+    assert d["robustness_margin"] == pytest.approx(0.354)
+    box = html_path.read_text()
+    box = box[box.index('id="assumptions"'): box.index('id="cut"')]
+    assert "certified for 0.354 &times; the declared uncertainty" in box
+    assert "no controller of any kind can certify 2.38 &times; it with this design" in box
+    assert "the contract on d theta_ddot (99%)" in box

@@ -19,14 +19,15 @@ def _cmd_margin(args: argparse.Namespace) -> int:
     table = load_uncertainty_file(args.uncertainty) if args.uncertainty else None
     prog = Progress(args.quiet)
     res = robustness_margin(args.scenario, uncertainty=table, rel_tol=args.rel_tol,
-                            lambda_max=args.lambda_max, progress=prog)
+                            lambda_max=args.lambda_max, progress=prog,
+                            ceiling=not args.no_ceiling)
     prog.done()
     print(json.dumps(res, indent=2))
     return EXIT_OK
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Add ``margin SCENARIO [--uncertainty FILE] [--rel-tol X] [--lambda-max X]``.
+    """Add ``margin SCENARIO [--uncertainty FILE] [--rel-tol X] [--lambda-max X] [--no-ceiling]``.
 
     Parameters
     ----------
@@ -41,4 +42,6 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
                    help="TOML file with an [uncertainty] table overriding the declared one")
     m.add_argument("--rel-tol", type=float, default=0.05, help="relative bracket width")
     m.add_argument("--lambda-max", type=float, default=64.0, help="largest scale tried")
+    m.add_argument("--no-ceiling", action="store_true",
+                   help="skip the holding test (the scale no controller can certify)")
     m.set_defaults(func=_cmd_margin)

@@ -264,7 +264,7 @@ def intra_sample_excursion(
 
 def scenario_allocation(
     scenario: SetScenario, machine: Machine, sm: ScenarioModels,
-    eps_x: float | None = None, eps_y: float | None = None,
+    eps_x: float | None = None, eps_y: float | None = None, budget: ForceBudget | None = None,
 ) -> tuple[float, ForceBudget, Allocation]:
     """The reading error, the force budget and the sets' constraints of a scenario: what every
     set computation of it starts from.
@@ -279,6 +279,9 @@ def scenario_allocation(
         Models and segment grid.
     eps_x, eps_y : float, optional
         Tracking tolerances [m] overriding the scenario's (the tolerance search).
+    budget : ForceBudget, optional
+        The budget to allocate for instead of the one over the a-priori envelope (the holding
+        test's budget over the smallest envelope, :mod:`mpc_gantry.sets.ceiling`).
 
     Returns
     -------
@@ -290,7 +293,7 @@ def scenario_allocation(
         The sets' constraints, the room the errors need between samples kept out of them.
     """
     e_meas = encoder_error(machine)
-    budget = scenario_budget(scenario, machine, sm)
+    budget = scenario_budget(scenario, machine, sm) if budget is None else budget
     a_ref = scenario.feed.a_max
     intra = intra_sample_excursion(sm, budget, (float(a_ref[0]), float(a_ref[1])),
                                    delay_fraction(machine))

@@ -25,7 +25,7 @@ from mpc_gantry.validation import check_number
 from mpc_gantry.workflows.runs import load_scenario_machine
 from mpc_gantry.workflows.scenario import Scenario, load_scenario
 
-__all__ = ["load_uncertainty_file", "robustness_margin"]
+__all__ = ["load_uncertainty_file", "robustness_margin", "search_ceiling"]
 
 #: Smallest scale the search goes down to before it reports lambda* = 0.
 LAMBDA_FLOOR = 1.0 / 64.0
@@ -104,6 +104,7 @@ def robustness_margin(
     rel_tol: float = 0.05,
     lambda_max: float = 64.0,
     progress: Callable[[str], None] | None = None,
+    ceiling: bool = True,
 ) -> dict[str, Any]:
     """The largest scale ``lambda*`` of the declared uncertainty with a verified pair.
 
@@ -120,6 +121,9 @@ def robustness_margin(
         Largest scale tried; a margin at least this large is reported as ``>= lambda_max``.
     progress : callable, optional
         ``progress(message)`` before each trial.
+    ceiling : bool
+        Also search the smallest scale at which the holding test proves that no controller of
+        any kind holds the scenario's constraints (:func:`search_ceiling`).
 
     Returns
     -------
@@ -129,7 +133,8 @@ def robustness_margin(
         budget was bounded over: each trial after the first certified one starts from the
         extents of the largest certified trial's sets, with :data:`HINT_ROOM`, and keeps that
         budget only when its sets pass the fixed-point check), and the dominant budget term of
-        each channel at the declared box (``lambda = 1``).
+        each channel at the declared box (``lambda = 1``); with ``ceiling``, ``ceiling``: the
+        scale proven out of reach for every controller (or None) with its bracket and proof.
 
     Raises
     ------
@@ -205,4 +210,83 @@ def robustness_margin(
         out["certified"] = {"euclidean_m": pair.bounds.euclidean, "ex_m": pair.bounds.ex,
                             "ey_m": pair.bounds.ey,
                             "budget_envelope": pair.budget.envelope.source}
+    if ceiling and not capped:
+        out["ceiling"] = search_ceiling(sc, machine, lo, hi, rel_tol, lambda_max, say)
     return out
+
+
+def search_ceiling(sc: Scenario, machine: Machine, certified: float, start: float,
+                   rel_tol: float, lambda_max: float, say: Callable[[str], None]
+                   ) -> dict[str, Any]:
+    """The smallest scale (within ``rel_tol``) at which the holding test proves that no
+    controller holds the scenario's constraints against the budget's W.
+
+    The test's budget and rows only grow harder with the scale, so a proof at ``lambda`` holds
+    above it: the search doubles from ``start`` until a proof, then bisects.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario.
+    machine : Machine
+        The machine with the declared uncertainty (scale 1).
+    certified : float
+        A scale at which sets were certified (no proof can exist there; one would be a
+        defect), or 0 when none was: then the search goes down to :data:`LAMBDA_FLOOR` and
+        finally asks about the exact machine (``lambda`` 0: not even it can be certified).
+    start : float
+        The first scale tested (the margin search's smallest failing one).
+    rel_tol : float
+        Relative width of the final bracket.
+    lambda_max : float
+        Largest scale tested.
+    say : callable
+        Progress messages.
+
+    Returns
+    -------
+    dict
+        ``lambda`` (the smallest proven scale, or None up to ``lambda_max``), ``bracket``
+        (not proven, proven), ``tests`` and ``proof`` (:meth:`HoldingVerdict.to_dict` plus
+        ``reason``).
+    """
+    from mpc_gantry.sets.ceiling import holding_test
+
+    tests = 0
+
+    def proven(lam: float) -> Any:
+        nonlocal tests
+        tests += 1
+        say(f"holding test lambda = {lam:.4g}")
+        return holding_test(sc, _scaled(machine, lam))
+
+    lo, hi = certified, max(start, certified, LAMBDA_FLOOR)
+    proof = proven(hi)
+    while not proof.proven and hi < lambda_max:
+        lo, hi = hi, min(2.0 * hi, lambda_max)
+        proof = proven(hi)
+    if not proof.proven:
+        return {"lambda": None, "bracket": [hi, None], "tests": tests, "proof": None}
+    if certified > 0.0 and hi <= certified:
+        raise RuntimeError(f"the holding test proves lambda = {hi:.4g} out of reach, where sets "
+                           "were certified: a defect")
+    while True:
+        if lo == 0.0:
+            # nothing certified: halve down to the floor, then ask about the exact machine
+            if hi <= LAMBDA_FLOOR:
+                exact = proven(0.0)
+                if exact.proven:
+                    hi, proof = 0.0, exact
+                break
+            mid = hi / 2.0
+        elif (hi - lo) / hi <= rel_tol:
+            break
+        else:
+            mid = math.sqrt(lo * hi)
+        v = proven(mid)
+        if v.proven:
+            hi, proof = mid, v
+        else:
+            lo = mid
+    return {"lambda": hi, "bracket": [lo, hi], "tests": tests,
+            "proof": proof.to_dict()}
