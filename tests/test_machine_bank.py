@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -120,6 +121,40 @@ def test_the_bank_declared_as_a_real_machine_certifies_a_circle_on_a_delayed_dra
     assert s["bounds"]["certified_contour_bound_m"] <= 0.5e-3
     assert 0.0 < s["disturbance"]["max_utilisation"] <= 1.0
     assert s["uncertainty"]["delay_samples"] == 1
+
+
+def test_a_bank_declaring_a_fractional_delay_certifies_a_circle_on_a_plant_with_that_delay(
+        tmp_path):
+    """The declared bank with the computation ending at 0.3 Ts instead of a whole sample: its
+    run is built and verified with the fractional problems (the split sample, the contract at
+    four instants), sliced per segment, and a circle on it passes on a plant with that delay."""
+    frac = ('delay = { samples = 0, fraction = 0.3, '
+            'source = "test: the computation ends at 0.3 Ts" }')
+    design = (Path(__file__).parent.parent / "scenarios" / "banks"
+              / "yuan2019_laser_declared.toml").read_text("utf-8")
+    design = re.sub(r"^delay = .*$", frac, design, flags=re.M).replace(
+        'name = "yuan2019_laser_declared"', 'name = "yuan2019_laser_fraction"')
+    bank = tmp_path / "yuan2019_laser_fraction.toml"
+    bank.write_text(design, "utf-8")
+    sc_text = re.sub(r"^delay = .*$", frac, SMALL_DECLARED.read_text("utf-8"), flags=re.M)
+    sc_text = sc_text.replace('bank = "yuan2019_laser_declared"', f'bank = "{bank}"').replace(
+        "input_delay_steps = 1", "input_delay_steps = 0\ninput_delay_fraction = 0.3").replace(
+        'name = "yuan2019_bank_small_declared"', 'name = "yuan2019_bank_small_fraction"')
+    scenario = tmp_path / "small_fraction.toml"
+    scenario.write_text(sc_text, "utf-8")
+    cache = tmp_path / "cache"
+    res = build_machine_bank(bank, -0.02, 0.02, cache_dir=cache)
+    assert res["verified"] and res["run"] == [9, 11]
+    c = certify(load_scenario(scenario), cache_dir=cache, compare=False)
+    assert c.verdict == "PASS", c.reasons
+    assert c.origin == "machine bank yuan2019_laser_fraction run (9, 11)"
+    beam = c.pair.beam.problem
+    assert beam.delay_fraction == 0.3 and beam.modelled_delay == 0.3
+    assert len(beam.switch_systems) == len(beam.models) == 2  # sliced to the run's segments
+    s = c.summary()
+    assert s["achieved"]["max_contour_error_m"] <= s["bounds"]["certified_contour_bound_m"]
+    assert s["bounds"]["certified_contour_bound_m"] <= c.scenario.tolerance.eps_c
+    assert 0.0 < s["disturbance"]["max_utilisation"] <= 1.0
 
 
 @pytest.mark.parametrize(("change", "field"), [
