@@ -253,6 +253,14 @@ def test_the_margin_search_returns_a_verified_scale_and_what_dominates(circle_7s
     # (1.3/0.7 - 1) kx/Me = 0.857 * 60/35 m/s^2 per A, times i_x_max = 10 A
     assert dom["x"]["term"] == "acceleration per ampere kx/Me"
     assert dom["x"]["value"] == pytest.approx((1.3 / 0.7 - 1.0) * 60.0 / 35.0 * 10.0, rel=1e-12)
+    # the ceiling lies above the certified scale, and its proof is about a named axis
+    ceil = res["ceiling"]
+    if ceil["lambda"] is not None:
+        c_lo, c_hi = ceil["bracket"]
+        assert lam <= c_lo < c_hi == ceil["lambda"] and (c_hi - c_lo) / c_hi <= 0.3 + 1e-9
+        assert ceil["proof"]["proven"] and ceil["proof"]["axis"] in ("x", "y")
+    else:
+        assert ceil["bracket"][0] == 4.0  # nothing proven up to lambda_max
 
 
 def test_the_margin_of_an_exact_machine_is_refused_as_unbounded(circle_7seg, capsys):
