@@ -3,12 +3,12 @@
 Not a test: prints a table and writes ``benchmarks/results/bench_ceiling.json``.
 
 On the 7-segment declared circle (``tests/data/yuan2019_circle_7seg_declared.toml``, one sample
-of delay) with the issue-10 goal box scaled by ``lambda``: one margin trial (the set pair,
-unverified, as the search's existence trials are, and cold: without the envelope hint the
-search passes from a certified trial, so 0.35 has no sets here although the search certifies
-it) and one holding test (docs/theory.md §10.3) at each scale, timed in turn. The scales: one that certifies, the first that does not, one
-between ``lambda*`` and the ceiling, and one above the ceiling. Only ratios within one run mean
-anything on a shared machine.
+of delay) with the issue-10 goal box scaled by ``lambda``, at each scale in turn: one margin
+trial (the set pair, unverified, as the search's existence trials are, and cold: without the
+envelope hint the search passes on from a certified trial, so 0.35 has no sets here although
+the search certifies it) and one holding test (docs/theory.md §10.3). The scales: one the
+search certifies, the first it does not, one between ``lambda*`` and the ceiling, and one above
+the ceiling. Only ratios within one run mean anything on a shared machine.
 
 Usage: ``python benchmarks/bench_ceiling.py [--scales 0.35 0.42 1.0 2.5]``
 """

@@ -32,7 +32,7 @@ from mpc_gantry.machine.parameters import Machine
 from mpc_gantry.models.force_budget import ForceBudget, force_budget
 
 from .delayed import beam_problem_for, delay_fraction, delay_samples, head_problem_for
-from .envelope import encoder_error, scenario_allocation, scenario_budget
+from .envelope import apriori_envelope, encoder_error, scenario_allocation
 from .problems import AxisProblem, SetScenario, head_force_bound, scenario_models
 
 __all__ = ["HoldingVerdict", "holding_test", "smallest_budget"]
@@ -104,10 +104,12 @@ def smallest_budget(scenario: SetScenario, machine: Machine) -> ForceBudget:
     """
     sm = scenario_models(scenario, machine)
     v_max = scenario.feed.v_max
+    # the a-priori envelope without speed-rebuild errors (its positions then include the least
+    # travel), its extents brought down to the smallest: no fixed point to iterate
+    hold = 1.0 + delay_fraction(machine)
     env = dataclasses.replace(
-        scenario_budget(scenario, machine, sm).envelope, x_dot=float(v_max[0]),
-        y_dot=float(v_max[1]), theta=0.0, theta_dot=0.0, x_dot_error=0.0,
-        f_x_prediction_error=0.0,
+        apriori_envelope(scenario, sm, encoder_error(machine), hold_samples=hold),
+        x_dot=float(v_max[0]), y_dot=float(v_max[1]), theta=0.0, theta_dot=0.0,
         source="the smallest envelope (the holding test)")
     return force_budget(sm.cp, machine.uncertainty, env, scenario.sets.safety_factor)
 
