@@ -203,7 +203,7 @@ def holding_test(system: LinearSystem, S: Polytope, C: Polytope | None, w: NDArr
     HoldingResult
     """
     if not isinstance(horizon, int) or horizon < 1:
-        raise ValueError(f"horizon: {horizon!r} is not an integer >= 1")
+        raise ValueError(f"horizon: got {horizon!r}; allowed: an integer >= 1")
     w = np.asarray(w, float).reshape(-1)
     a = np.zeros(system.p) if a is None else np.asarray(a, float).reshape(-1)
     # the conclusion is about the problem only for an admissible pair: w in W, a in its box, and
@@ -211,9 +211,10 @@ def holding_test(system: LinearSystem, S: Polytope, C: Polytope | None, w: NDArr
     # a reference that leaves its domain)
     if w.shape != (system.q,) or np.any(system.W_A @ w > system.W_b + ADMISSIBLE_ROOM
                                         * (1.0 + np.abs(system.W_b))):
-        raise ValueError(f"w: {w.tolist()} is not a point of W")
+        raise ValueError(f"w: got {w.tolist()}; allowed: a point of W (not a point of W)")
     if a.shape != (system.p,) or np.any(np.abs(a) > system.a_max * (1.0 + ADMISSIBLE_ROOM)):
-        raise ValueError(f"a: {a.tolist()} is not in the known-input box {system.a_max.tolist()}")
+        raise ValueError(f"a: got {a.tolist()}; allowed: the known-input box "
+                         f"{system.a_max.tolist()}")
     lp = holding_lp(system, S, C, w, a, horizon)
     if C is not None:
         n_sc = np.asarray(S.A).shape[0] + np.asarray(C.A).shape[0]
@@ -222,8 +223,8 @@ def holding_test(system: LinearSystem, S: Polytope, C: Polytope | None, w: NDArr
         free = linprog(np.zeros(lp.A_ub.shape[1]), A_ub=lp.A_ub[on_c], b_ub=lp.b_ub[on_c],
                        A_eq=lp.A_eq, b_eq=lp.b_eq, bounds=(None, None), method="highs")
         if free.status == 2:
-            raise ValueError(f"horizon: the pair drives the reference out of C within {horizon} "
-                             "samples (not an admissible sequence)")
+            raise ValueError(f"horizon: got {horizon}; allowed: a horizon over which the pair "
+                             "does not drive the reference out of C (an admissible sequence)")
     norms = np.sqrt(np.asarray(lp.A_ub.multiply(lp.A_ub).sum(axis=1)).ravel())
     norms = np.where(norms > 0.0, norms, 1.0)
     nv = lp.A_ub.shape[1]

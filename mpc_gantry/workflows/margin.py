@@ -9,6 +9,11 @@ then the budget term that dominates says what to improve (identify it better, or
 The search is a bisection on ``lambda`` with existence trials (no verification, nothing stored),
 and the answer is verified: the pair at the reported ``lambda*`` passed the independent
 verifier, like every pair the toolbox certifies with.
+
+Above ``lambda*`` the ceiling search (:func:`search_ceiling`) looks for the smallest scale at
+which the holding test proves that no controller of any kind can certify the scenario's design
+(docs/theory.md §10.3): ``lambda*`` is what this toolbox's sets reach, the ceiling what no set
+can.
 """
 
 from __future__ import annotations
@@ -133,8 +138,9 @@ def robustness_margin(
         budget was bounded over: each trial after the first certified one starts from the
         extents of the largest certified trial's sets, with :data:`HINT_ROOM`, and keeps that
         budget only when its sets pass the fixed-point check), and the dominant budget term of
-        each channel at the declared box (``lambda = 1``); with ``ceiling``, ``ceiling``: the
-        scale proven out of reach for every controller (or None) with its bracket and proof.
+        each channel at the declared box (``lambda = 1``); with ``ceiling`` (and ``lambda*``
+        below ``lambda_max``), ``ceiling``: the scale proven out of reach for every controller
+        (or None) with its bracket and proof.
 
     Raises
     ------

@@ -68,6 +68,6 @@ def test_a_pair_outside_the_declared_sets_or_one_that_drives_the_reference_out_i
     C2 = Polytope([[0.0, 1.0], [0.0, -1.0]], [1.0, 1.0])
     with pytest.raises(ValueError, match="out of C"):
         holding_test(ref, S2, C2, np.array([0.1]), np.array([0.5]), horizon=10)
-    with pytest.raises(ValueError, match="known-input box"):
+    with pytest.raises(ValueError, match="allowed: the known-input box"):
         holding_test(ref, S2, C2, np.array([0.1]), np.array([0.6]), horizon=2)
     assert holding_test(ref, S2, C2, np.array([0.1]), np.array([0.5]), horizon=3).held
