@@ -53,7 +53,8 @@ class HoldingVerdict:
     proven : bool
         True when no controller can hold some axis' constraints against its ``W``.
     axis : str or None
-        The axis the proof is about (``"x"`` or ``"y"``), None when nothing was proven.
+        The axis the proof is about (``"x"`` or ``"y"``); None when nothing was proven, or
+        when the proof is the tolerance allocation's (no room for either axis' set).
     reason : str
         What the proof shows, in words (with the constraint rows it leans on).
     result : HoldingResult or None
@@ -198,28 +199,34 @@ def holding_test(scenario: SetScenario, machine: Machine) -> HoldingVerdict:
     budget = smallest_budget(scenario, machine)
     e_meas = encoder_error(machine)
     delay, frac = delay_samples(machine), delay_fraction(machine)
-    tested = 0
     try:
         _, _, alloc = scenario_allocation(scenario, machine, sm, budget=budget)
-        hp = head_problem_for(scenario, sm, alloc, budget, e_meas, delay, frac)
     except NotCertifiableError as exc:
-        return HoldingVerdict(True, "x", f"the head's problem cannot be posed: {exc}", None, 0,
-                              budget, tested)
-    r, i, k = _test_axis(hp, scenario.Ts)
-    tested += k
-    if r is not None and r.proven:
-        return HoldingVerdict(True, "x", "no head trajectory holds a constant disturbance of W: "
-                              + _leans(r, hp), r, i, budget, tested, hp)
-    f_bar = head_force_bound(sm.cp, scenario.feed.v_max[0])
-    try:
-        bp = beam_problem_for(scenario, sm, alloc, f_bar, budget, e_meas, delay, fraction=frac)
-    except NotCertifiableError as exc:
-        return HoldingVerdict(True, "y", f"the beam's problem cannot be posed: {exc}", None, 0,
-                              budget, tested)
-    r, i, k = _test_axis(bp, scenario.Ts)
-    tested += k
-    if r is not None and r.proven:
-        return HoldingVerdict(True, "y", "no beam trajectory holds a constant disturbance of W: "
-                              + _leans(r, bp), r, i, budget, tested, bp)
-    return HoldingVerdict(False, None, "every pair tried has a trajectory (the test is only a "
-                          "necessary condition)", r, i, budget, tested, bp)
+        return HoldingVerdict(True, None, f"the tolerances leave no room for any set: {exc}",
+                              None, 0, budget, 0)
+
+    def head() -> AxisProblem:
+        return head_problem_for(scenario, sm, alloc, budget, e_meas, delay, frac)
+
+    def beam() -> AxisProblem:
+        f_bar = head_force_bound(sm.cp, scenario.feed.v_max[0])
+        return beam_problem_for(scenario, sm, alloc, f_bar, budget, e_meas, delay,
+                                fraction=frac)
+
+    tested = 0
+    verdict: HoldingVerdict | None = None
+    for axis, name, build in (("x", "head", head), ("y", "beam", beam)):
+        try:
+            problem = build()
+        except NotCertifiableError as exc:
+            return HoldingVerdict(True, axis, f"the {name}'s problem cannot be posed: {exc}", None,
+                                  0, budget, tested)
+        r, i, k = _test_axis(problem, scenario.Ts)
+        tested += k
+        if r is not None and r.proven:
+            return HoldingVerdict(True, axis, f"no {name} trajectory holds a constant disturbance "
+                                  "of W: " + _leans(r, problem), r, i, budget, tested, problem)
+        verdict = HoldingVerdict(False, None, "every pair tried has a trajectory (the test is "
+                                 "only a necessary condition)", r, i, budget, tested, problem)
+    assert verdict is not None  # the beam's, with every pair of both axes counted
+    return verdict
