@@ -217,9 +217,7 @@ def holding_test(system: LinearSystem, S: Polytope, C: Polytope | None, w: NDArr
                          f"{system.a_max.tolist()}")
     lp = holding_lp(system, S, C, w, a, horizon)
     if C is not None:
-        n_sc = np.asarray(S.A).shape[0] + np.asarray(C.A).shape[0]
-        on_c = np.array([f == "C" for f, _ in lp.family[: n_sc]] * (horizon + 1) + [False] * (
-            len(lp.family) - n_sc * (horizon + 1)))
+        on_c = np.array([f == "C" for f, _ in lp.family])
         free = linprog(np.zeros(lp.A_ub.shape[1]), A_ub=lp.A_ub[on_c], b_ub=lp.b_ub[on_c],
                        A_eq=lp.A_eq, b_eq=lp.b_eq, bounds=(None, None), method="highs")
         if free.status == 2:
