@@ -26,6 +26,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from _rows import certificate_row
+
 from mpc_gantry.fileio import write_atomic
 from mpc_gantry.workflows.certification import certify
 from mpc_gantry.workflows.scenario import resolve_scenario_path
@@ -54,29 +56,15 @@ def _with_delay(src: Path, out: Path, samples: int, fraction: float) -> Path:
 def _measure(name: str, path: Path, cache: Path) -> dict[str, Any]:
     t0 = time.perf_counter()
     cert = certify(str(path), cache_dir=cache, compare=True)
-    cold = time.perf_counter() - t0
+    row = certificate_row(name, cert, time.perf_counter() - t0)
     s = cert.summary()
-    st = s["solve_time_s"]
-    comp = s["comparison"]
-    return {
-        "design": name,
-        "verdict": cert.verdict,
-        "states": [cert.pair.head.problem.n, cert.pair.beam.problem.n],
-        "facets": [cert.pair.head.n_facets, cert.pair.beam.n_facets],
-        "set_computation_s": [cert.pair.head.wall_time_s, cert.pair.beam.wall_time_s],
-        "certify_cold_s": cold,
-        "solve_median_us": [st["x"]["median"] * 1e6, st["y"]["median"] * 1e6],
-        "solve_p99_us": [st["x"]["p99"] * 1e6, st["y"]["p99"] * 1e6],
-        "certified_um": s["bounds"]["certified_contour_bound_m"] * 1e6,
-        "certified_ex_ey_um": [s["bounds"]["certified_ex_m"] * 1e6,
-                               s["bounds"]["certified_ey_m"] * 1e6],
-        "intra_sample_um": [cert.pair.bounds.intra_x * 1e6, cert.pair.bounds.intra_y * 1e6],
-        "achieved_um": s["achieved"]["max_contour_error_m"] * 1e6,
-        "w_use": s["disturbance"]["max_utilisation"],
-        "baselines_um": {k: v["max_contour_error_m"] * 1e6 for k, v in comp.items()
-                         if k != "mpc"},
-        "reasons": cert.reasons if cert.verdict != "PASS" else [],
-    }
+    row["certified_ex_ey_um"] = [s["bounds"]["certified_ex_m"] * 1e6,
+                                 s["bounds"]["certified_ey_m"] * 1e6]
+    row["intra_sample_um"] = [cert.pair.bounds.intra_x * 1e6, cert.pair.bounds.intra_y * 1e6]
+    row["baselines_um"] = {k: v["max_contour_error_m"] * 1e6
+                           for k, v in s["comparison"].items() if k != "mpc"}
+    row["reasons"] = cert.reasons if cert.verdict != "PASS" else []
+    return row
 
 
 def main() -> None:

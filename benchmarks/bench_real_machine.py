@@ -30,6 +30,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from _rows import certificate_row
+
 from mpc_gantry.fileio import write_atomic
 from mpc_gantry.sets.cache import load_pair
 from mpc_gantry.workflows.certification import certify
@@ -56,29 +58,14 @@ def _nominal_copy(src: Path, out: Path) -> Path:
 def _measure(name: str, path: Path, cache: Path) -> dict[str, Any]:
     t0 = time.perf_counter()
     cert = certify(str(path), cache_dir=cache, compare=False)
-    cold = time.perf_counter() - t0
+    row = certificate_row(name, cert, time.perf_counter() - t0)
     sc = load_scenario(str(path))
     m = load_scenario_machine(sc)
     bank = next(p for p in cache.iterdir() if p.is_dir() and p.name.startswith(sc.name))
     t0 = time.perf_counter()
     load_pair(bank, sc, m)
-    load = time.perf_counter() - t0
-    s = cert.summary()
-    st = s["solve_time_s"]
-    return {
-        "design": name,
-        "verdict": cert.verdict,
-        "states": [cert.pair.head.problem.n, cert.pair.beam.problem.n],
-        "facets": [cert.pair.head.n_facets, cert.pair.beam.n_facets],
-        "set_computation_s": [cert.pair.head.wall_time_s, cert.pair.beam.wall_time_s],
-        "certify_cold_s": cold,
-        "load_and_reverify_s": load,
-        "solve_median_us": [st["x"]["median"] * 1e6, st["y"]["median"] * 1e6],
-        "solve_p99_us": [st["x"]["p99"] * 1e6, st["y"]["p99"] * 1e6],
-        "certified_um": s["bounds"]["certified_contour_bound_m"] * 1e6,
-        "achieved_um": s["achieved"]["max_contour_error_m"] * 1e6,
-        "w_use": s["disturbance"]["max_utilisation"],
-    }
+    row["load_and_reverify_s"] = time.perf_counter() - t0
+    return row
 
 
 def main() -> None:
