@@ -162,9 +162,11 @@ def _test_axis(problem: AxisProblem, Ts: float) -> tuple[HoldingResult | None, i
 
 
 def _leans(r: HoldingResult, problem: AxisProblem) -> str:
+    """The constraints the proof leans on, in words: the rows of one name (a box's two sides)
+    summed, the three heaviest."""
     names = problem.state_names
-    words = []
-    for key, share in list(r.row_weight.items())[:3]:
+    shares: dict[str, float] = {}
+    for key, share in r.row_weight.items():
         fam, idx = key[0], int(key[1:])
         if fam == "S":
             j = int(np.argmax(np.abs(problem.S_A[idx])))
@@ -175,8 +177,9 @@ def _leans(r: HoldingResult, problem: AxisProblem) -> str:
             what = "the contract on d theta_ddot" if problem.axis == "y" else "a mixed row"
         else:
             what = "the reference domain"
-        words.append(f"{what} ({share:.0%})")
-    return ", ".join(words)
+        shares[what] = shares.get(what, 0.0) + share
+    top = sorted(shares.items(), key=lambda kv: -kv[1])[:3]
+    return ", ".join(f"{what} ({share:.0%})" for what, share in top)
 
 
 def holding_test(scenario: SetScenario, machine: Machine) -> HoldingVerdict:
