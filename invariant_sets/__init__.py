@@ -20,7 +20,8 @@ predecessor operator), :mod:`~invariant_sets.rci` (the three algorithms),
 :mod:`~invariant_sets.verify` (the independent verifier, which shares no code with the
 algorithms), :mod:`~invariant_sets.verify_witness` (the facet-by-facet check of a set that comes
 with its linear feedback), :mod:`~invariant_sets.viability` (a proof that *no* RCI set exists:
-a constant disturbance no trajectory holds), :mod:`~invariant_sets.certificate` (files and banks).
+a constant or switching disturbance no trajectory holds), :mod:`~invariant_sets.certificate`
+(files and banks).
 """
 
 from ._version import __version__
@@ -43,7 +44,7 @@ from .switched import SwitchedResult, chain_successors, rpi_switched
 from .system import LinearSystem
 from .verify import VerificationResult, verify_rci
 from .verify_witness import verify_handover_witness, verify_rci_witness
-from .viability import HoldingResult, holding_test, verify_not_held
+from .viability import HoldingResult, holding_test, switching_test, verify_not_held
 
 __all__ = [
     "__version__",
@@ -72,6 +73,7 @@ __all__ = [
     "rpi_inner",
     "rpi_switched",
     "save_certificate",
+    "switching_test",
     "verify_handover_witness",
     "verify_not_held",
     "verify_rci",

@@ -5,8 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from invariant_sets import LinearSystem, Polytope, holding_test, rpi_inner, verify_not_held
-from invariant_sets.viability import holding_lp
+from invariant_sets import (
+    LinearSystem,
+    Polytope,
+    holding_test,
+    rpi_inner,
+    switching_test,
+    verify_not_held,
+)
+from invariant_sets.viability import holding_lp, switching_lp
 
 
 def _integrator(w_max: float) -> tuple[LinearSystem, Polytope]:
@@ -71,3 +78,58 @@ def test_a_pair_outside_the_declared_sets_or_one_that_drives_the_reference_out_i
     with pytest.raises(ValueError, match="allowed: the known-input box"):
         holding_test(ref, S2, C2, np.array([0.1]), np.array([0.6]), horizon=2)
     assert holding_test(ref, S2, C2, np.array([0.1]), np.array([0.5]), horizon=3).held
+
+
+def _memoryless() -> tuple[LinearSystem, Polytope]:
+    """``z+ = u + w``, ``|u| <= 1``, ``w`` in ``[-1, 1]``, ``|z| <= 0.5``: the input is chosen
+    before the disturbance it meets."""
+    sys = LinearSystem(F=[[0.0]], G=[[1.0]], E_a=np.zeros((1, 1)), a_max=[0.0], E_w=[[1.0]],
+                       W_A=[[1.0], [-1.0]], W_b=[1.0, 1.0], U_A=[[1.0], [-1.0]], U_b=[1.0, 1.0])
+    return sys, Polytope([[1.0], [-1.0]], [0.5, 0.5])
+
+
+def test_a_switching_disturbance_is_proven_unholdable_where_each_constant_one_is_held():
+    """Hand-computed: either constant ``w = ±1`` is held by ``u = ∓1`` (``z = 0``). If ``w``
+    may be either after ``u_0`` is chosen, ``z_1 = u_0 ± 1`` must satisfy ``|z_1| <= 0.5 + t``
+    on both branches, so ``t >= 1 - 0.5`` = 0.5 whatever ``u_0``: the slack and the proof's
+    margin are 0.5 (the two tolerance rows, one per branch)."""
+    sys, S = _memoryless()
+    for w in (1.0, -1.0):
+        assert holding_test(sys, S, None, np.array([w]), horizon=5).held
+    r = switching_test(sys, S, None, np.array([[1.0], [-1.0]]), dwell=1, depth=1)
+    assert not r.held and r.proven
+    assert r.slack == pytest.approx(0.5, abs=1e-9)
+    assert r.margin == pytest.approx(0.5, abs=1e-7)
+    assert r.weight["S"] == pytest.approx(1.0)
+    # the certificate re-verifies from the LP rebuilt from the result, and not on a tree that
+    # does not switch (the same branch twice is the constant test, which is held)
+    lp = r.lp(sys, S, None)
+    assert verify_not_held(lp.A_ub, lp.b_ub, lp.A_eq, lp.b_eq, lp.X, r.y, r.mu) > 0.4
+    same = switching_lp(sys, S, None, np.array([[1.0], [1.0]]), np.zeros(1), 1, 1)
+    assert verify_not_held(same.A_ub, same.b_ub, same.A_eq, same.b_eq, same.X, r.y, r.mu) < 0
+    assert switching_test(sys, S, None, np.array([[1.0], [1.0]]), dwell=1, depth=3).held
+
+
+def test_the_tree_of_one_branch_is_the_constant_test_and_a_wider_tolerance_holds_the_switching():
+    sys, S = _integrator(1.5)
+    one = switching_test(sys, S, None, np.array([[1.5]]), dwell=5, depth=2)
+    const = holding_test(sys, S, None, np.array([1.5]), horizon=10)
+    assert one.proven and one.horizon == 10
+    assert one.slack == pytest.approx(const.slack, abs=1e-9)
+    # with |z| <= 1 the memoryless system holds the switching disturbance (u = 0 keeps z = w)
+    mem, _ = _memoryless()
+    wide = Polytope([[1.0], [-1.0]], [1.0, 1.0])
+    r = switching_test(mem, wide, None, np.array([[1.0], [-1.0]]), dwell=1, depth=6, tail=2)
+    assert r.held and not r.proven and r.horizon == 8
+
+
+def test_a_switching_tree_outside_w_or_too_large_is_refused_naming_the_field():
+    sys, S = _memoryless()
+    with pytest.raises(ValueError, match="branches: got \\[1.5\\]"):
+        switching_test(sys, S, None, np.array([[1.0], [1.5]]))
+    with pytest.raises(ValueError, match="dwell: got 0; allowed: an integer >= 1"):
+        switching_test(sys, S, None, np.array([[1.0], [-1.0]]), dwell=0)
+    with pytest.raises(ValueError, match="tail: got -1"):
+        switching_test(sys, S, None, np.array([[1.0], [-1.0]]), tail=-1)
+    with pytest.raises(ValueError, match="depth: got 30 .*allowed: a tree of at most"):
+        switching_test(sys, S, None, np.array([[1.0], [-1.0]]), depth=30)
