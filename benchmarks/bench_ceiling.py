@@ -6,11 +6,12 @@ On the 7-segment declared circle (``tests/data/yuan2019_circle_7seg_declared.tom
 of delay) with the issue-10 goal box scaled by ``lambda``, at each scale in turn: one margin
 trial (the set pair, unverified, as the search's existence trials are, and cold: without the
 envelope hint the search passes on from a certified trial, so 0.35 has no sets here although
-the search certifies it) and one holding test (docs/theory.md §10.3). The scales: one the
-search certifies, the first it does not, one between ``lambda*`` and the ceiling, and one above
-the ceiling. Only ratios within one run mean anything on a shared machine.
+the search certifies it), the holding test with constant pairs only, and the full one with the
+switching trees (docs/theory.md §10.3). The scales: one the search certifies, the first it does
+not, two between ``lambda*`` and the ceiling (the second above the switching ceiling), and one
+above the constant ceiling. Only ratios within one run mean anything on a shared machine.
 
-Usage: ``python benchmarks/bench_ceiling.py [--scales 0.35 0.42 1.0 2.5]``
+Usage: ``python benchmarks/bench_ceiling.py [--scales 0.35 0.42 1.0 1.8 2.5]``
 """
 
 from __future__ import annotations
@@ -48,22 +49,31 @@ def _measure(lam: float) -> dict[str, Any]:
         trial = "no sets"
     t_trial = time.perf_counter() - t0
     t0 = time.perf_counter()
+    c = holding_test(sc, m, switching=False)
+    t_const = time.perf_counter() - t0
+    t0 = time.perf_counter()
     v = holding_test(sc, m)
     t_hold = time.perf_counter() - t0
-    return {"lambda": lam, "trial": trial, "trial_s": t_trial, "holding": "proven" if v.proven
-            else "not proven", "holding_s": t_hold, "pairs": v.tested, "reason": v.reason}
+    return {"lambda": lam, "trial": trial, "trial_s": t_trial,
+            "constant": "proven" if c.proven else "not proven", "constant_s": t_const,
+            "holding": "proven" if v.proven else "not proven", "holding_s": t_hold,
+            "tested": v.tested, "switching_proof": bool(v.proven and v.result is not None
+                                                        and v.result.depth > 1),
+            "reason": v.reason}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scales", type=float, nargs="+", default=[0.35, 0.42, 1.0, 2.5])
+    ap.add_argument("--scales", type=float, nargs="+", default=[0.35, 0.42, 1.0, 1.8, 2.5])
     args = ap.parse_args()
     rows = [_measure(lam) for lam in args.scales]
-    print(f"{'lambda':>7} {'margin trial':>13} {'[s]':>7} {'holding test':>13} {'[s]':>7} "
-          f"{'pairs':>6} {'ratio':>6}")
+    print(f"{'lambda':>7} {'margin trial':>13} {'[s]':>7} {'constant only':>13} {'[s]':>7} "
+          f"{'with trees':>19} {'[s]':>7} {'tested':>6} {'full/trial':>10}")
     for r in rows:
-        print(f"{r['lambda']:>7.3g} {r['trial']:>13} {r['trial_s']:>7.1f} {r['holding']:>13} "
-              f"{r['holding_s']:>7.1f} {r['pairs']:>6} {r['holding_s'] / r['trial_s']:>6.2f}")
+        full = r["holding"] + (" (tree)" if r["switching_proof"] else "")
+        print(f"{r['lambda']:>7.3g} {r['trial']:>13} {r['trial_s']:>7.1f} {r['constant']:>13} "
+              f"{r['constant_s']:>7.1f} {full:>19} {r['holding_s']:>7.1f} {r['tested']:>6} "
+              f"{r['holding_s'] / r['trial_s']:>10.2f}")
     out = {"machine": platform.platform(), "scenario": str(SCENARIO.relative_to(ROOT)),
            "box": str(GOAL.relative_to(ROOT)), "rows": rows}
     RESULTS.mkdir(exist_ok=True)

@@ -540,7 +540,8 @@ def test_the_first_box_states_the_margin_and_the_scale_no_controller_can_certify
               "ceiling": {"lambda": 2.38, "bracket": [2.18, 2.38], "tests": 7,
                           "proof": {"proven": True, "axis": "y", "reason":
                                     "no beam trajectory holds a constant disturbance of W: "
-                                    "the contract on d theta_ddot (99%)"}}}
+                                    "the contract on d theta_ddot (99%)"}},
+              "any_contract": {"lambda": 2.0, "proven": True, "contract": 6.17}}
     with_margin = dataclasses.replace(cert, margin=margin)
     with_margin.runs = getattr(cert, "runs", {})
     html_path, json_path = report.write_report(with_margin, tmp_path / "out")
@@ -552,3 +553,4 @@ def test_the_first_box_states_the_margin_and_the_scale_no_controller_can_certify
     assert "certified for 0.354 &times; the declared uncertainty" in box
     assert "no controller of any kind can certify 2.38 &times; it with this design" in box
     assert "the contract on d theta_ddot (99%)" in box
+    assert "nor 2 &times; it with any contract between the axes" in box

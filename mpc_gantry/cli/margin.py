@@ -20,14 +20,16 @@ def _cmd_margin(args: argparse.Namespace) -> int:
     prog = Progress(args.quiet)
     res = robustness_margin(args.scenario, uncertainty=table, rel_tol=args.rel_tol,
                             lambda_max=args.lambda_max, progress=prog,
-                            ceiling=not args.no_ceiling)
+                            ceiling=not args.no_ceiling,
+                            any_contract_at=args.any_contract_at)
     prog.done()
     print(json.dumps(res, indent=2))
     return EXIT_OK
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Add ``margin SCENARIO [--uncertainty FILE] [--rel-tol X] [--lambda-max X] [--no-ceiling]``.
+    """Add ``margin SCENARIO [--uncertainty FILE] [--rel-tol X] [--lambda-max X] [--no-ceiling]
+    [--any-contract-at X]``.
 
     Parameters
     ----------
@@ -44,4 +46,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     m.add_argument("--lambda-max", type=float, default=64.0, help="largest scale tried")
     m.add_argument("--no-ceiling", action="store_true",
                    help="skip the holding test (the scale no controller can certify)")
+    m.add_argument("--any-contract-at", type=float, default=None, metavar="LAMBDA",
+                   help="also ask whether every contract w_contract between the axes is "
+                        "proven out of reach at this scale (a few minutes more)")
     m.set_defaults(func=_cmd_margin)

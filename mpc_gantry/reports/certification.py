@@ -223,6 +223,11 @@ def _assumptions_box(s: dict[str, Any]) -> str:
         top = fmt_num(ceiling["lambda"], 1.0, ".3g")
         lam_txt += (f"; no controller of any kind can certify {top} &times; it with this design"
                     f" ({escape(str(proof.get('reason', '')))})")
+    anyc = (s.get("robustness_margin_search") or {}).get("any_contract") or {}
+    if lam is not None and anyc.get("proven"):
+        # ceiling.contract_cover: the same, whatever the contract between the axes
+        lam_txt += (f"; nor {fmt_num(anyc['lambda'], 1.0, '.3g')} &times; it with any contract "
+                    "between the axes")
     return (f'<div class="assumptions" id="assumptions"><b>This certificate assumes:</b>'
             f"<ul>{yes}</ul><b>It does not cover:</b><ul>{no}</ul>"
             f"<p>Robustness margin: {lam_txt}.</p></div>")

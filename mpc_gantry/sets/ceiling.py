@@ -5,8 +5,10 @@ it, the question is whether a better controller could do more or whether the sce
 (tolerance rows, angle level, contract, feed, drive limits) cannot hold the budget's ``W`` at all.
 :func:`holding_test` answers the second half with a proof: at the scale tested, a constant
 disturbance of ``W`` (and a constant known input) held for a few hundred samples leaves no
-trajectory inside an axis' constraints, so no controller of any kind has an RCI set there
-(:mod:`invariant_sets.viability`; docs/theory.md §10.2).
+trajectory inside an axis' constraints, or a disturbance that may jump between two opposite
+vertices of ``W`` every few samples leaves no causal tree of trajectories inside them, so no
+controller of any kind has an RCI set there (:mod:`invariant_sets.viability`; docs/theory.md
+§10.3).
 
 The test is made sound for every pair the toolbox could compute at that scale. Its budget is
 bounded over the smallest envelope (the speeds at their feed limits; angle, rate and
@@ -19,6 +21,7 @@ trajectory has none either.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,6 +30,7 @@ import numpy as np
 from invariant_sets.polytope import Polytope
 from invariant_sets.viability import HoldingResult
 from invariant_sets.viability import holding_test as _hold
+from invariant_sets.viability import switching_test as _switch
 from mpc_gantry.errors import NotCertifiableError
 from mpc_gantry.machine.parameters import Machine
 from mpc_gantry.models.force_budget import ForceBudget, force_budget
@@ -35,13 +39,32 @@ from .delayed import beam_problem_for, delay_fraction, delay_samples, head_probl
 from .envelope import apriori_envelope, encoder_error, scenario_allocation
 from .problems import AxisProblem, SetScenario, head_force_bound, scenario_models
 
-__all__ = ["HoldingVerdict", "holding_test", "smallest_budget"]
+__all__ = ["ContractVerdict", "HoldingVerdict", "contract_cover", "holding_test",
+           "smallest_budget"]
 
 #: Samples a constant pair is held for when the reference does not move (the known input 0).
 HOLD_SAMPLES = 200
 #: Share of the time the reference needs to cross its speed range at full acceleration for which
 #: a constant reference acceleration is held (the pair must keep the reference inside ``C``).
 ACCEL_HOLD_SHARE = 0.9
+#: The switching tree tried when every constant pair is held: a jump every SWITCH_DWELL samples,
+#: SWITCH_DEPTH times (2**9 = 512 leaves, about 8 s for the beam). Measured on the laser's goal
+#: box (docs/design-decisions.md §14): of the trees tried at the same cost, fast switching
+#: proves the lowest scale (2 samples x 9 at 1.6, where 3 x 8, 3 x 9 and 10 x 6 prove nothing).
+SWITCH_DWELL = 2
+SWITCH_DEPTH = 9
+#: Smallest and largest contract :func:`contract_cover` tries [m/s^2] (the scenario files allow
+#: (0, 1000]).
+CONTRACT_MIN = 1e-3
+CONTRACT_MAX = 1e3
+#: First ratio of the contract intervals the beam is proven on (each on one relaxed problem);
+#: it is squared after a proof (up to CONTRACT_STEP_MAX) and its root taken after a failure
+#: (down to CONTRACT_STEP_MIN, then the cover fails). A smaller ratio relaxes less: on the
+#: laser at twice its goal box the beam's relaxation of [5.6, 6.17] m/s^2 is proven and that
+#: of [5.14, 6.17] is not (its torque box falls from 430 to 400 N m).
+CONTRACT_STEP = 1.2
+CONTRACT_STEP_MIN = 1.01
+CONTRACT_STEP_MAX = 4.0
 
 
 @dataclass(frozen=True)
@@ -65,7 +88,7 @@ class HoldingVerdict:
     budget : ForceBudget
         The budget over the smallest envelope the test used.
     tested : int
-        Pairs tested.
+        Constant pairs and switching trees tested.
     problem : AxisProblem or None
         The axis problem the proof is about (to rebuild its LP and re-check the certificate).
     """
@@ -88,14 +111,21 @@ class HoldingVerdict:
             "tested": self.tested,
             "w": None if r is None else r.w.tolist(), "a": None if r is None else r.a.tolist(),
             "horizon": None if r is None else r.horizon,
+            "branches": None if r is None else r.branches.tolist(),
+            "dwell": None if r is None else r.dwell,
+            "depth": None if r is None else r.depth,
             "margin": None if r is None else r.margin,
             "leans_on": None if r is None else r.row_weight,
         }
 
 
-def smallest_budget(scenario: SetScenario, machine: Machine) -> ForceBudget:
+def smallest_budget(scenario: SetScenario, machine: Machine, contract: float | None = None
+                    ) -> ForceBudget:
     """The force budget over the smallest envelope any set pair can have: each axis' speed at
     its feed limit, the angle, the rate and the speed-rebuild errors 0.
+
+    ``contract`` [m/s^2] replaces the scenario's ``w_contract`` as the bound on
+    ``|d theta_ddot|`` the envelope carries (None: the scenario's); every term grows with it.
 
     The speeds: from any state of an RCI set the reference may accelerate to its speed limit
     and stay there; the tracking error stays bounded, so the plant's mean speed over that run
@@ -112,6 +142,8 @@ def smallest_budget(scenario: SetScenario, machine: Machine) -> ForceBudget:
         apriori_envelope(scenario, sm, encoder_error(machine), hold_samples=hold),
         x_dot=float(v_max[0]), y_dot=float(v_max[1]), theta=0.0, theta_dot=0.0,
         source="the smallest envelope (the holding test)")
+    if contract is not None:
+        env = dataclasses.replace(env, d_theta_ddot=float(contract))
     return force_budget(sm.cp, machine.uncertainty, env, scenario.sets.safety_factor)
 
 
@@ -139,18 +171,35 @@ def _pairs(problem: AxisProblem, i: int, Ts: float) -> list[tuple[np.ndarray, np
     return out
 
 
-def _test_axis(problem: AxisProblem, Ts: float) -> tuple[HoldingResult | None, int, int]:
+def _farthest(Wv: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The vertex of ``W`` farthest from ``v`` (in the scaled units): the branch a switch to
+    hurts most, for a symmetric ``W`` the opposite vertex."""
+    return Wv[int(np.argmax(np.linalg.norm(Wv - v, axis=1)))]
+
+
+def _test_axis(problem: AxisProblem, Ts: float, switching: bool
+               ) -> tuple[HoldingResult | None, int, int]:
     """The first proof on the axis' ends-and-middle models (each model's set, common or its
-    segment's own, must be RCI for it), else the pair closest to one."""
+    segment's own, must be RCI for it), else the pair closest to one.
+
+    The constant pairs come first (cheap); then, per model, the switching tree between the
+    vertex whose constant test came closest to a proof and the vertex farthest from it.
+    """
     n = len(problem.systems)
     C = Polytope(problem.C_A, problem.C_b) if problem.C_A.size else None
     tested = 0
     best: tuple[HoldingResult | None, int] = (None, 0)
-    for i in sorted({0, n // 2, n - 1}):
+    closest: dict[int, HoldingResult] = {}
+    models = sorted({0, n // 2, n - 1})
+
+    def S_of(i: int) -> Polytope:
         # a per-segment set (theory §7.2) has the looser rows of its own interval: the proof
         # must hold for those, and then holds for the common set's tighter rows too
-        S = Polytope(*problem.segment_S[i]) if problem.segment_S else Polytope(problem.S_A,
-                                                                               problem.S_b)
+        return (Polytope(*problem.segment_S[i]) if problem.segment_S
+                else Polytope(problem.S_A, problem.S_b))
+
+    for i in models:
+        S = S_of(i)
         for w, a, horizon in _pairs(problem, i, Ts):
             tested += 1
             r = _hold(problem.systems[i], S, C, w, a, horizon)
@@ -158,6 +207,21 @@ def _test_axis(problem: AxisProblem, Ts: float) -> tuple[HoldingResult | None, i
                 return r, i, tested
             if best[0] is None or r.slack > best[0].slack:
                 best = (r, i)
+            if i not in closest or r.slack > closest[i].slack:
+                closest[i] = r
+    if not switching:
+        return best[0], best[1], tested
+    for i in models:
+        s = problem.systems[i]
+        Wv = np.array(Polytope(s.W_A, s.W_b).vertices())
+        v = closest[i].w
+        branches = np.vstack([v, _farthest(Wv, v)])
+        tested += 1
+        r = _switch(s, S_of(i), C, branches, np.zeros(s.p), SWITCH_DWELL, SWITCH_DEPTH)
+        if r.proven:
+            return r, i, tested
+        if r.slack > (best[0].slack if best[0] is not None else -np.inf):
+            best = (r, i)
     return best[0], best[1], tested
 
 
@@ -182,31 +246,12 @@ def _leans(r: HoldingResult, problem: AxisProblem) -> str:
     return ", ".join(f"{what} ({share:.0%})" for what, share in top)
 
 
-def holding_test(scenario: SetScenario, machine: Machine) -> HoldingVerdict:
-    """Whether no controller can hold the scenario's constraints at this machine's uncertainty.
-
-    Parameters
-    ----------
-    scenario : SetScenario
-        The scenario (its design: tolerances, angle level, contract, feed, segments).
-    machine : Machine
-        The machine with the declared uncertainty to test (scaled by the caller).
-
-    Returns
-    -------
-    HoldingVerdict
-        ``proven`` with the proof, or not (the test is only a necessary condition: not proven
-        says nothing about whether sets exist).
-    """
+def _problems(scenario: SetScenario, machine: Machine, budget: ForceBudget, alloc: Any
+              ) -> tuple[Any, Any]:
+    """The head and the beam problem builders at this budget and allocation."""
     sm = scenario_models(scenario, machine)
-    budget = smallest_budget(scenario, machine)
     e_meas = encoder_error(machine)
     delay, frac = delay_samples(machine), delay_fraction(machine)
-    try:
-        _, _, alloc = scenario_allocation(scenario, machine, sm, budget=budget)
-    except NotCertifiableError as exc:
-        return HoldingVerdict(True, None, f"the tolerances leave no room for any set: {exc}",
-                              None, 0, budget, 0)
 
     def head() -> AxisProblem:
         return head_problem_for(scenario, sm, alloc, budget, e_meas, delay, frac)
@@ -216,20 +261,225 @@ def holding_test(scenario: SetScenario, machine: Machine) -> HoldingVerdict:
         return beam_problem_for(scenario, sm, alloc, f_bar, budget, e_meas, delay,
                                 fraction=frac)
 
+    return head, beam
+
+
+def _axis_verdict(axis: str, build: Any, Ts: float, switching: bool, budget: ForceBudget,
+                  tested: int) -> HoldingVerdict:
+    """The holding test of one axis' problem (a problem that cannot be posed is a proof)."""
+    name = "head" if axis == "x" else "beam"
+    try:
+        problem = build()
+    except NotCertifiableError as exc:
+        return HoldingVerdict(True, axis, f"the {name}'s problem cannot be posed: {exc}", None,
+                              0, budget, tested)
+    r, i, k = _test_axis(problem, Ts, switching)
+    tested += k
+    if r is not None and r.proven:
+        what = ("a constant disturbance of W" if r.depth == 1 else
+                f"a disturbance switching between two vertices of W every {r.dwell} samples "
+                f"({r.depth} switches, inputs chosen before each switch is known)")
+        return HoldingVerdict(True, axis, f"no {name} trajectory holds {what}: "
+                              + _leans(r, problem), r, i, budget, tested, problem)
+    return HoldingVerdict(False, None, "every pair tried has a trajectory (the test is only a "
+                          "necessary condition)", r, i, budget, tested, problem)
+
+
+def holding_test(scenario: SetScenario, machine: Machine, switching: bool = True
+                 ) -> HoldingVerdict:
+    """Whether no controller can hold the scenario's constraints at this machine's uncertainty.
+
+    Parameters
+    ----------
+    scenario : SetScenario
+        The scenario (its design: tolerances, angle level, contract, feed, segments).
+    machine : Machine
+        The machine with the declared uncertainty to test (scaled by the caller).
+    switching : bool
+        Also try the switching tree (:data:`SWITCH_DWELL`, :data:`SWITCH_DEPTH`) where every
+        constant pair is held: a stronger test, about 8 s per beam model.
+
+    Returns
+    -------
+    HoldingVerdict
+        ``proven`` with the proof, or not (the test is only a necessary condition: not proven
+        says nothing about whether sets exist).
+    """
+    sm = scenario_models(scenario, machine)
+    budget = smallest_budget(scenario, machine)
+    try:
+        _, _, alloc = scenario_allocation(scenario, machine, sm, budget=budget)
+    except NotCertifiableError as exc:
+        return HoldingVerdict(True, None, f"the tolerances leave no room for any set: {exc}",
+                              None, 0, budget, 0)
+    head, beam = _problems(scenario, machine, budget, alloc)
+    v = _axis_verdict("x", head, scenario.Ts, switching, budget, 0)
+    if v.proven:
+        return v
+    return _axis_verdict("y", beam, scenario.Ts, switching, budget, v.tested)
+
+
+def _head_edge(head_at: Any, start: float, rel_tol: float
+               ) -> tuple[float, float | None, HoldingVerdict] | HoldingVerdict:
+    """The smallest contract with a head proof, bracketed to ``rel_tol`` by doubling or halving
+    from ``start`` then bisection: (proven contract, the largest one tried without a proof or
+    None, the proof); or the last verdict when nothing is proven up to :data:`CONTRACT_MAX`."""
+    hi = start
+    top = head_at(hi)
+    lo: float | None = None
+    while not top.proven:
+        if hi >= CONTRACT_MAX:
+            return top
+        lo, hi = hi, min(2.0 * hi, CONTRACT_MAX)
+        top = head_at(hi)
+    if lo is None:  # proven at the start: look below it
+        while hi > CONTRACT_MIN:
+            cand = max(hi / 2.0, CONTRACT_MIN)
+            v = head_at(cand)
+            if not v.proven:
+                lo = cand
+                break
+            hi, top = cand, v
+    while lo is not None and (hi - lo) / hi > rel_tol:
+        mid = math.sqrt(lo * hi)
+        v = head_at(mid)
+        if v.proven:
+            hi, top = mid, v
+        else:
+            lo = mid
+    return hi, lo, top
+
+
+@dataclass(frozen=True)
+class ContractVerdict:
+    """Whether *every* contract between the axes is out of reach (:func:`contract_cover`).
+
+    Attributes
+    ----------
+    proven : bool
+        True when no controller can hold the constraints for any ``w_contract``.
+    contract : float or None
+        The contract [m/s^2] where the head's proof starts: it holds for every larger one;
+        the beam's intervals cover the ones below. None when no head proof was found up to
+        :data:`CONTRACT_MAX`.
+    below : float or None
+        The largest contract tried without a head proof [m/s^2] (None when even
+        :data:`CONTRACT_MIN` has one).
+    head : HoldingVerdict or None
+        The head's proof at ``contract`` (or its last verdict when there is none).
+    beam : tuple of (float, float, HoldingVerdict)
+        The beam's proof on each contract interval ``[lo, hi]``, from the top down and
+        contiguous (then, when ``proven`` is False, the interval that failed at the smallest
+        ratio).
+    reason : str
+        What was shown, in words.
+    tested : int
+        Holding tests run.
+    """
+
+    proven: bool
+    contract: float | None
+    below: float | None
+    head: HoldingVerdict | None
+    beam: tuple[tuple[float, float, HoldingVerdict], ...]
+    reason: str
+    tested: int
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready summary (contracts in m/s^2)."""
+        return {"proven": self.proven, "contract": self.contract, "below": self.below,
+                "reason": self.reason, "tested": self.tested,
+                "head": None if self.head is None else self.head.to_dict(),
+                "beam": [{"contracts": [lo, hi], "proven": v.proven, "reason": v.reason,
+                          "depth": None if v.result is None else v.result.depth}
+                         for lo, hi, v in self.beam]}
+
+
+def contract_cover(scenario: SetScenario, machine: Machine, rel_tol: float = 0.05,
+                   switching: bool = True) -> ContractVerdict:
+    """Whether no controller can hold the scenario's constraints *whatever* the contract
+    ``w_contract`` between the axes (a design variable: docs/theory.md §10.3).
+
+    The head's problem only gets harder as the contract grows (its ``W`` carries the contract,
+    its rows the room that needs), so a head proof at ``c`` holds for every contract above;
+    the smallest contract with one is found by bisection (cheap: the head is a 3-state
+    problem). The beam's contract rows get looser as the contract grows, but its ``W`` grows
+    too (the head-mass coupling over ``theta_ddot``), so the contracts below are covered by
+    contiguous intervals ``[c / ratio, c]`` from the top down, each proven on one relaxation of
+    all its contracts: the ``W`` and tolerance rows of its lower end with the contract rows of
+    its upper end (the ratio adapts: :data:`CONTRACT_STEP`). Where an interval's problem cannot
+    even be posed (the disturbance alone breaks the contract), the rest down to 0 is tried as
+    one interval. When the intervals reach 0, every contract is out of reach.
+
+    Parameters
+    ----------
+    scenario : SetScenario
+        The scenario (its contract is replaced).
+    machine : Machine
+        The machine with the declared uncertainty to test.
+    rel_tol : float
+        Relative width of the bracket on the head's smallest proven contract.
+    switching : bool
+        Also try the switching trees (as for :func:`holding_test`).
+
+    Returns
+    -------
+    ContractVerdict
+    """
+    sm = scenario_models(scenario, machine)
     tested = 0
-    verdict: HoldingVerdict | None = None
-    for axis, name, build in (("x", "head", head), ("y", "beam", beam)):
+
+    def at(c: float) -> SetScenario:
+        return dataclasses.replace(scenario,  # type: ignore[type-var]
+                                   sets=dataclasses.replace(scenario.sets, w_contract=c))
+
+    def axis_at(axis: str, c_budget: float, c_rows: float) -> HoldingVerdict:
+        """One axis' test with the budget and tolerance rows of contract ``c_budget`` and the
+        contract rows of ``c_rows``."""
+        nonlocal tested
+        tested += 1
+        budget = smallest_budget(scenario, machine, contract=c_budget)
         try:
-            problem = build()
+            _, _, alloc = scenario_allocation(scenario, machine, sm, budget=budget)
         except NotCertifiableError as exc:
-            return HoldingVerdict(True, axis, f"the {name}'s problem cannot be posed: {exc}", None,
-                                  0, budget, tested)
-        r, i, k = _test_axis(problem, scenario.Ts)
-        tested += k
-        if r is not None and r.proven:
-            return HoldingVerdict(True, axis, f"no {name} trajectory holds a constant disturbance "
-                                  "of W: " + _leans(r, problem), r, i, budget, tested, problem)
-        verdict = HoldingVerdict(False, None, "every pair tried has a trajectory (the test is "
-                                 "only a necessary condition)", r, i, budget, tested, problem)
-    assert verdict is not None  # the beam's, with every pair of both axes counted
-    return verdict
+            return HoldingVerdict(True, axis, f"the tolerances leave no room: {exc}", None, 0,
+                                  budget, 0)
+        head, beam = _problems(at(c_rows), machine, budget, alloc)
+        return _axis_verdict(axis, head if axis == "x" else beam, scenario.Ts, switching,
+                             budget, 0)
+
+    def head_at(c: float) -> HoldingVerdict:
+        return axis_at("x", c, c)
+
+    edge = _head_edge(head_at, float(scenario.sets.w_contract), rel_tol)
+    if isinstance(edge, HoldingVerdict):
+        return ContractVerdict(False, None, CONTRACT_MAX, edge, (), "the head holds every "
+                               f"contract up to {CONTRACT_MAX:g} m/s^2 (nothing proven)", tested)
+    hi, lo, top = edge
+    beam: list[tuple[float, float, HoldingVerdict]] = []
+    c_top, ratio, jump = hi, CONTRACT_STEP, False
+    while c_top > 0.0:
+        # after an interval whose problem cannot be posed, try everything below at once
+        c_low = 0.0 if jump or c_top / ratio <= CONTRACT_MIN else c_top / ratio
+        bv = axis_at("y", c_low, c_top)
+        if bv.proven:
+            beam.append((c_low, c_top, bv))
+            c_top, jump = c_low, bv.result is None
+            if bv.result is not None:
+                ratio = min(ratio * ratio, CONTRACT_STEP_MAX)
+        elif jump:
+            jump = False  # the rest at once was posable: go on interval by interval
+        elif ratio > CONTRACT_STEP_MIN:
+            ratio = max(math.sqrt(ratio), CONTRACT_STEP_MIN)
+        else:
+            beam.append((c_low, c_top, bv))
+            return ContractVerdict(False, hi, lo, top, tuple(beam), "the head is proven out of "
+                                   f"reach from {hi:.3g} m/s^2 up, the beam not for contracts "
+                                   f"in [{c_low:.3g}, {c_top:.3g}] m/s^2 (nothing proven for "
+                                   "every contract)", tested)
+    posed = [(a, b, v) for a, b, v in beam if v.result is not None]
+    what = (f"up to it the beam ({posed[0][2].reason}, and so on in {len(posed)} intervals "
+            f"down to {posed[-1][0]:.3g} m/s^2; below, its problem cannot be posed)") if posed \
+        else "up to it the beam's problem cannot be posed"
+    return ContractVerdict(True, hi, lo, top, tuple(beam), f"every contract is out of reach: "
+                           f"from {hi:.3g} m/s^2 up the head ({top.reason}), {what}", tested)

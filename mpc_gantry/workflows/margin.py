@@ -110,6 +110,7 @@ def robustness_margin(
     lambda_max: float = 64.0,
     progress: Callable[[str], None] | None = None,
     ceiling: bool = True,
+    any_contract_at: float | None = None,
 ) -> dict[str, Any]:
     """The largest scale ``lambda*`` of the declared uncertainty with a verified pair.
 
@@ -129,6 +130,10 @@ def robustness_margin(
     ceiling : bool
         Also search the smallest scale at which the holding test proves that no controller of
         any kind holds the scenario's constraints (:func:`search_ceiling`).
+    any_contract_at : float, optional
+        A scale (dimensionless, > 0) at which to ask whether *every* contract ``w_contract``
+        between the axes is out of reach for every controller
+        (:func:`mpc_gantry.sets.ceiling.contract_cover`; a few minutes more).
 
     Returns
     -------
@@ -140,7 +145,8 @@ def robustness_margin(
         budget only when its sets pass the fixed-point check), and the dominant budget term of
         each channel at the declared box (``lambda = 1``); with ``ceiling`` (and ``lambda*``
         below ``lambda_max``), ``ceiling``: the scale proven out of reach for every controller
-        (or None) with its bracket and proof.
+        (or None) with its bracket and proof; with ``any_contract_at``, ``any_contract``: the
+        scale and :meth:`ContractVerdict.to_dict`.
 
     Raises
     ------
@@ -156,6 +162,9 @@ def robustness_margin(
 
     rel_tol = check_number("rel_tol", rel_tol, low=0.0, high=1.0, low_open=True, high_open=True)
     lambda_max = check_number("lambda_max", lambda_max, low=1.0, high=1e6)
+    if any_contract_at is not None:
+        any_contract_at = check_number("any_contract_at", any_contract_at, low=0.0, high=1e6,
+                                       low_open=True)
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     machine = load_scenario_machine(sc).with_uncertainty_overrides(uncertainty)
     unc = machine.uncertainty
@@ -218,7 +227,25 @@ def robustness_margin(
                             "budget_envelope": pair.budget.envelope.source}
     if ceiling and not capped:
         out["ceiling"] = search_ceiling(sc, machine, lo, hi, rel_tol, lambda_max, say)
+    if any_contract_at is not None:
+        out["any_contract"] = _any_contract(sc, machine, any_contract_at,
+                                            lo if pair is not None else 0.0, say)
     return out
+
+
+def _any_contract(sc: Scenario, machine: Machine, lam: float, certified: float,
+                  say: Callable[[str], None]) -> dict[str, Any]:
+    """:func:`mpc_gantry.sets.ceiling.contract_cover` at the scale ``lam``; a proof at or below
+    a certified scale would contradict a verified set pair (the scenario's contract is one of
+    every contract) and raises."""
+    from mpc_gantry.sets.ceiling import contract_cover
+
+    say(f"every contract at lambda = {lam:.4g}")
+    cover = contract_cover(sc, _scaled(machine, lam))
+    if cover.proven and lam <= certified:
+        raise RuntimeError(f"every contract is proven out of reach at lambda = {lam:.4g}, "
+                           "where sets were certified: a defect")
+    return {"lambda": lam, **cover.to_dict()}
 
 
 def search_ceiling(sc: Scenario, machine: Machine, certified: float, start: float,
