@@ -16,6 +16,10 @@ speed-rebuild errors 0), which no set's extents go below (:func:`smallest_budget
 ``W`` is inside every trial's. Its tolerance rows keep only the intra-sample room that smallest
 budget needs, so they are looser than every trial's. A harder problem than one without a
 trajectory has none either.
+
+:func:`contract_cover` asks the same for *every* contract ``w_contract`` between the axes (a
+design variable): the head's proofs hold for every larger contract, the beam's on intervals of
+contracts, each through one relaxation of all of them (docs/theory.md §10.3).
 """
 
 from __future__ import annotations
@@ -39,8 +43,8 @@ from .delayed import beam_problem_for, delay_fraction, delay_samples, head_probl
 from .envelope import apriori_envelope, encoder_error, scenario_allocation
 from .problems import AxisProblem, SetScenario, head_force_bound, scenario_models
 
-__all__ = ["ContractVerdict", "HoldingVerdict", "contract_cover", "holding_test",
-           "smallest_budget"]
+__all__ = ["ContractVerdict", "HoldingVerdict", "bisect_proven", "contract_cover",
+           "holding_test", "smallest_budget"]
 
 #: Samples a constant pair is held for when the reference does not move (the known input 0).
 HOLD_SAMPLES = 200
@@ -340,14 +344,26 @@ def _head_edge(head_at: Any, start: float, rel_tol: float
                 lo = cand
                 break
             hi, top = cand, v
-    while lo is not None and (hi - lo) / hi > rel_tol:
+    if lo is not None:
+        lo, hi, top = bisect_proven(head_at, lo, hi, top, rel_tol)
+    return hi, lo, top
+
+
+def bisect_proven(test: Any, lo: float, hi: float, proof: Any, rel_tol: float
+                  ) -> tuple[float, float, Any]:
+    """Narrow the bracket (``lo`` not proven, ``hi`` proven by ``proof``; both > 0) by
+    geometric bisection until its relative width is at most ``rel_tol``.
+
+    ``test(x)`` returns a verdict with ``proven``; the result is ``(lo, hi, proof of hi)``.
+    """
+    while (hi - lo) / hi > rel_tol:
         mid = math.sqrt(lo * hi)
-        v = head_at(mid)
+        v = test(mid)
         if v.proven:
-            hi, top = mid, v
+            hi, proof = mid, v
         else:
             lo = mid
-    return hi, lo, top
+    return lo, hi, proof
 
 
 @dataclass(frozen=True)

@@ -283,7 +283,7 @@ def search_ceiling(sc: Scenario, machine: Machine, certified: float, start: floa
         (not proven, proven), ``tests`` and ``proof`` (:meth:`HoldingVerdict.to_dict` plus
         ``reason``).
     """
-    from mpc_gantry.sets.ceiling import holding_test
+    from mpc_gantry.sets.ceiling import bisect_proven, holding_test
 
     tests = 0
 
@@ -303,23 +303,19 @@ def search_ceiling(sc: Scenario, machine: Machine, certified: float, start: floa
     if certified > 0.0 and hi <= certified:
         raise RuntimeError(f"the holding test proves lambda = {hi:.4g} out of reach, where sets "
                            "were certified: a defect")
-    while True:
-        if lo == 0.0:
-            # nothing certified: halve down to the floor, then ask about the exact machine
-            if hi <= LAMBDA_FLOOR:
-                exact = proven(0.0)
-                if exact.proven:
-                    hi, proof = 0.0, exact
+    if lo == 0.0:
+        # nothing certified: halve down to the floor, then ask about the exact machine
+        while hi > LAMBDA_FLOOR:
+            v = proven(hi / 2.0)
+            if not v.proven:
+                lo = hi / 2.0
                 break
-            mid = hi / 2.0
-        elif (hi - lo) / hi <= rel_tol:
-            break
+            hi, proof = hi / 2.0, v
         else:
-            mid = math.sqrt(lo * hi)
-        v = proven(mid)
-        if v.proven:
-            hi, proof = mid, v
-        else:
-            lo = mid
+            exact = proven(0.0)
+            if exact.proven:
+                hi, proof = 0.0, exact
+    if lo > 0.0:
+        lo, hi, proof = bisect_proven(proven, lo, hi, proof, rel_tol)
     return {"lambda": hi, "bracket": [lo, hi], "tests": tests,
             "proof": proof.to_dict()}
