@@ -60,13 +60,13 @@ def test_below_twice_the_goal_box_a_switching_disturbance_proves_the_beam_out_of
     controller reaches the issue's lambda* >= 2 with this design. The certificate re-verifies
     from the LP rebuilt from the result."""
     sc, _, goal = circle
-    machine = _scaled(goal, 1.8)
-    constant = holding_test(sc, machine, switching=False)
-    assert not constant.proven
-    v = holding_test(sc, machine)
+    v = holding_test(sc, _scaled(goal, 1.8))
+    # the trees are tried only once every constant pair of the axis (and the head's, trees
+    # too) is held, so a beam tree's proof says the constant test alone proves nothing here
     assert v.proven and v.axis == "y" and v.result is not None and v.problem is not None
     r, p = v.result, v.problem
     assert r.depth == 9 and r.dwell == 2 and r.branches.shape == (2, 2)
+    assert v.tested > 100  # the head's and the beam's constant pairs came first
     assert "switching between two vertices of W every 2 samples" in v.reason
     # the branches are points of the beam's W, on opposite sides of it
     s = p.systems[v.model]
