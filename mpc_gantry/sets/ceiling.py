@@ -26,8 +26,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 
@@ -37,11 +38,20 @@ from invariant_sets.viability import holding_test as _hold
 from invariant_sets.viability import switching_test as _switch
 from mpc_gantry.errors import NotCertifiableError
 from mpc_gantry.machine.parameters import Machine
+from mpc_gantry.models.budget import Allocation
 from mpc_gantry.models.force_budget import ForceBudget, force_budget
 
 from .delayed import beam_problem_for, delay_fraction, delay_samples, head_problem_for
 from .envelope import apriori_envelope, encoder_error, scenario_allocation
 from .problems import AxisProblem, SetScenario, head_force_bound, scenario_models
+
+
+class _Verdict(Protocol):
+    @property
+    def proven(self) -> bool: ...
+
+
+_V = TypeVar("_V", bound=_Verdict)
 
 __all__ = ["ContractVerdict", "HoldingVerdict", "bisect_proven", "contract_cover",
            "holding_test", "smallest_budget"]
@@ -250,8 +260,8 @@ def _leans(r: HoldingResult, problem: AxisProblem) -> str:
     return ", ".join(f"{what} ({share:.0%})" for what, share in top)
 
 
-def _problems(scenario: SetScenario, machine: Machine, budget: ForceBudget, alloc: Any
-              ) -> tuple[Any, Any]:
+def _problems(scenario: SetScenario, machine: Machine, budget: ForceBudget, alloc: Allocation
+              ) -> tuple[Callable[[], AxisProblem], Callable[[], AxisProblem]]:
     """The head and the beam problem builders at this budget and allocation."""
     sm = scenario_models(scenario, machine)
     e_meas = encoder_error(machine)
@@ -268,8 +278,8 @@ def _problems(scenario: SetScenario, machine: Machine, budget: ForceBudget, allo
     return head, beam
 
 
-def _axis_verdict(axis: str, build: Any, Ts: float, switching: bool, budget: ForceBudget,
-                  tested: int) -> HoldingVerdict:
+def _axis_verdict(axis: str, build: Callable[[], AxisProblem], Ts: float, switching: bool,
+                  budget: ForceBudget, tested: int) -> HoldingVerdict:
     """The holding test of one axis' problem (a problem that cannot be posed is a proof)."""
     name = "head" if axis == "x" else "beam"
     try:
@@ -323,7 +333,7 @@ def holding_test(scenario: SetScenario, machine: Machine, switching: bool = True
     return _axis_verdict("y", beam, scenario.Ts, switching, budget, v.tested)
 
 
-def _head_edge(head_at: Any, start: float, rel_tol: float
+def _head_edge(head_at: Callable[[float], HoldingVerdict], start: float, rel_tol: float
                ) -> tuple[float, float | None, HoldingVerdict] | HoldingVerdict:
     """The smallest contract with a head proof, bracketed to ``rel_tol`` by doubling or halving
     from ``start`` then bisection: (proven contract, the largest one tried without a proof or
@@ -349,8 +359,8 @@ def _head_edge(head_at: Any, start: float, rel_tol: float
     return hi, lo, top
 
 
-def bisect_proven(test: Any, lo: float, hi: float, proof: Any, rel_tol: float
-                  ) -> tuple[float, float, Any]:
+def bisect_proven(test: Callable[[float], _V], lo: float, hi: float, proof: _V, rel_tol: float
+                  ) -> tuple[float, float, _V]:
     """Narrow the bracket (``lo`` not proven, ``hi`` proven by ``proof``; both > 0) by
     geometric bisection until its relative width is at most ``rel_tol``.
 
