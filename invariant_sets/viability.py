@@ -281,7 +281,7 @@ def _check_pair(system: LinearSystem, branches: NDArray[np.float64],
 
 def _decide(lp: HoldingLP, C: Polytope | None, branches: NDArray[np.float64],
             a: NDArray[np.float64], dwell: int, depth: int, tail: int,
-            horizon_field: str) -> HoldingResult:
+            field_name: str) -> HoldingResult:
     """Solve the relaxed LP of ``lp`` and turn its dual into a verified proof, or report the
     sequence held."""
     horizon = depth * dwell + tail
@@ -293,9 +293,10 @@ def _decide(lp: HoldingLP, C: Polytope | None, branches: NDArray[np.float64],
         free = linprog(np.zeros(lp.A_ub.shape[1]), A_ub=lp.A_ub[on_c], b_ub=lp.b_ub[on_c],
                        A_eq=lp.A_eq, b_eq=lp.b_eq, bounds=(None, None), method="highs")
         if free.status == 2:
-            raise ValueError(f"{horizon_field}: got {horizon}; allowed: a horizon over which the "
-                             "pair does not drive the reference out of C (an admissible "
-                             "sequence)")
+            value = horizon if field_name == "horizon" else depth
+            raise ValueError(f"{field_name}: got {value} ({horizon} samples); allowed: a "
+                             "sequence over which the pair does not drive the reference out of "
+                             "C (an admissible sequence)")
     tree = HoldingResult(True, False, horizon, w, a, -math.inf, -math.inf, branches=branches,
                          dwell=dwell, depth=depth, tail=tail)
     norms = np.sqrt(np.asarray(lp.A_ub.multiply(lp.A_ub).sum(axis=1)).ravel())

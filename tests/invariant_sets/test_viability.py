@@ -78,6 +78,10 @@ def test_a_pair_outside_the_declared_sets_or_one_that_drives_the_reference_out_i
     with pytest.raises(ValueError, match="allowed: the known-input box"):
         holding_test(ref, S2, C2, np.array([0.1]), np.array([0.6]), horizon=2)
     assert holding_test(ref, S2, C2, np.array([0.1]), np.array([0.5]), horizon=3).held
+    # the same for a tree: 2 samples x 5 switches drive the reference out, naming the depth
+    with pytest.raises(ValueError, match="depth: got 5 \\(10 samples\\).*out of C"):
+        switching_test(ref, S2, C2, np.array([[0.1], [-0.1]]), np.array([0.5]), dwell=2,
+                       depth=5)
 
 
 def _memoryless() -> tuple[LinearSystem, Polytope]:
