@@ -16,7 +16,7 @@ from mpc_gantry.models.disturbance import measurement_extra
 from mpc_gantry.models.lti import UM, SegmentGrid, SwitchedBank
 from mpc_gantry.sets import compute_pair
 from mpc_gantry.workflows.certification import certify
-from mpc_gantry.workflows.margin import robustness_margin
+from mpc_gantry.workflows.margin import contract_search, robustness_margin
 from mpc_gantry.workflows.runs import (
     build_plant,
     build_trajectory,
@@ -261,6 +261,31 @@ def test_the_margin_search_returns_a_verified_scale_and_what_dominates(circle_7s
         assert ceil["proof"]["proven"] and ceil["proof"]["axis"] in ("x", "y")
     else:
         assert ceil["bracket"][0] == 4.0  # nothing proven up to lambda_max
+
+
+def test_the_contract_search_finds_a_head_limited_box_best_at_the_smallest_contract(
+        circle_7seg, tmp_path):
+    """On the box the head set limits (30 % on kx and Me), the head's W carries the contract
+    between the axes, so a larger contract lowers lambda*: the search ranks the contracts and
+    each entry is that contract's own verified margin search."""
+    head_box = ('\n[uncertainty]\nkx = { rel = 0.3, source = "test" }\n'
+                'Me = { rel = 0.3, source = "test" }\n')
+    boxed = _variant(circle_7seg, tmp_path, "head_box_contracts", extra=head_box)
+    res = contract_search(str(boxed), [4.0, 2.0, 6.0], rel_tol=0.3, lambda_max=4.0)
+    assert [r["w_contract"] for r in res["contracts"]] == [4.0, 2.0, 6.0]
+    lam = {r["w_contract"]: r["lambda_star"] for r in res["contracts"]}
+    assert lam[2.0] >= lam[4.0] >= lam[6.0] and lam[2.0] > lam[6.0] > 0.0
+    assert res["best"] == {"w_contract": 2.0, "lambda_star": lam[2.0]}
+    assert all(r["certified"] is not None and r["certified"]["euclidean_m"] <= 1.5e-3
+               for r in res["contracts"])
+    own = robustness_margin(str(boxed), rel_tol=0.3, lambda_max=4.0, ceiling=False)
+    assert lam[4.0] == own["lambda_star"]
+
+
+def test_a_contract_outside_the_allowed_range_is_refused_before_any_search(circle_7seg, capsys):
+    assert cli.main(["--quiet", "margin", str(circle_7seg), "--contracts", "2", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "contracts[1]" in err[0] and "allowed" in err[0]
 
 
 def test_the_margin_of_an_exact_machine_is_refused_as_unbounded(circle_7seg, capsys):

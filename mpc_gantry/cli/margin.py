@@ -14,10 +14,20 @@ __all__ = ["register"]
 
 def _cmd_margin(args: argparse.Namespace) -> int:
     # the API is imported when the subcommand runs, so that ``mpc-gantry --help`` stays fast
-    from mpc_gantry.workflows.margin import load_uncertainty_file, robustness_margin
+    from mpc_gantry.workflows.margin import (
+        contract_search,
+        load_uncertainty_file,
+        robustness_margin,
+    )
 
     table = load_uncertainty_file(args.uncertainty) if args.uncertainty else None
     prog = Progress(args.quiet)
+    if args.contracts:
+        res = contract_search(args.scenario, args.contracts, uncertainty=table,
+                              rel_tol=args.rel_tol, lambda_max=args.lambda_max, progress=prog)
+        prog.done()
+        print(json.dumps(res, indent=2))
+        return EXIT_OK
     res = robustness_margin(args.scenario, uncertainty=table, rel_tol=args.rel_tol,
                             lambda_max=args.lambda_max, progress=prog,
                             ceiling=not args.no_ceiling,
@@ -29,7 +39,8 @@ def _cmd_margin(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add ``margin SCENARIO [--uncertainty FILE] [--rel-tol X] [--lambda-max X] [--no-ceiling]
-    [--any-contract-at X]``.
+    [--any-contract-at X]
+    [--contracts C ...]``.
 
     Parameters
     ----------
@@ -49,4 +60,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     m.add_argument("--any-contract-at", type=float, default=None, metavar="LAMBDA",
                    help="also ask whether every contract w_contract between the axes is "
                         "proven out of reach at this scale (a few minutes more)")
+    m.add_argument("--contracts", type=float, nargs="+", default=None, metavar="C",
+                   help="instead: lambda* for each of these contracts w_contract [m/s^2] and "
+                        "the best (one margin search each, no ceiling)")
     m.set_defaults(func=_cmd_margin)

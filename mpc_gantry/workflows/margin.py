@@ -18,9 +18,10 @@ can.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +31,7 @@ from mpc_gantry.validation import check_number
 from mpc_gantry.workflows.runs import load_scenario_machine
 from mpc_gantry.workflows.scenario import Scenario, load_scenario
 
-__all__ = ["load_uncertainty_file", "robustness_margin", "search_ceiling"]
+__all__ = ["contract_search", "load_uncertainty_file", "robustness_margin", "search_ceiling"]
 
 #: Smallest scale the search goes down to before it reports lambda* = 0.
 LAMBDA_FLOOR = 1.0 / 64.0
@@ -246,6 +247,69 @@ def _any_contract(sc: Scenario, machine: Machine, lam: float, certified: float,
         raise RuntimeError(f"every contract is proven out of reach at lambda = {lam:.4g}, "
                            "where sets were certified: a defect")
     return {"lambda": lam, **cover.to_dict()}
+
+
+def contract_search(
+    scenario: Scenario | str,
+    contracts: Sequence[float],
+    uncertainty: dict[str, Any] | None = None,
+    rel_tol: float = 0.05,
+    lambda_max: float = 64.0,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """``lambda*`` for each of several contracts ``w_contract`` between the axes, and the best.
+
+    The contract is a design variable (docs/theory.md §5.3): a larger one loads the head's W, a
+    smaller one tightens the beam's rows, so ``lambda*`` has a best contract (measured in
+    docs/design-decisions.md §14). Each contract gets its own margin search (verified answer,
+    no ceiling).
+
+    Parameters
+    ----------
+    scenario : Scenario or str
+        The scenario (its contract is replaced by each of ``contracts``).
+    contracts : sequence of float
+        The contracts to try [m/s^2], each in (0, 1000] as in the scenario files.
+    uncertainty, rel_tol, lambda_max, progress
+        As for :func:`robustness_margin`.
+
+    Returns
+    -------
+    dict
+        ``contracts``: per contract (in the order given) ``w_contract`` [m/s^2],
+        ``lambda_star``, ``bracket``, ``trials`` and ``certified`` (the bounds at
+        ``lambda_star``, or None); ``best``: the contract with the largest ``lambda_star``
+        (ties: the smaller certified Euclidean bound, then the earlier one), with its
+        ``lambda_star``.
+
+    Raises
+    ------
+    InputError
+        An empty list or a contract outside (0, 1000] m/s^2 (before any search).
+    """
+    values = list(contracts)
+    if not values:
+        raise InputError("contracts", values, "at least one contract in (0, 1000] m/s^2")
+    values = [check_number(f"contracts[{i}]", c, unit="m/s^2", low=0.0, high=1e3,
+                           low_open=True) for i, c in enumerate(values)]
+    sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    say = progress or (lambda msg: None)
+    rows: list[dict[str, Any]] = []
+    for c in values:
+        say(f"contract w_contract = {c:.4g} m/s^2")
+        sc_c = dataclasses.replace(sc, sets=dataclasses.replace(sc.sets, w_contract=c))
+        r = robustness_margin(sc_c, uncertainty, rel_tol, lambda_max, progress, ceiling=False)
+        rows.append({"w_contract": c, "lambda_star": r["lambda_star"], "bracket": r["bracket"],
+                     "trials": r["trials"], "certified": r["certified"]})
+
+    def rank(i: int) -> tuple[float, float, int]:
+        cert = rows[i]["certified"]
+        bound = cert["euclidean_m"] if cert is not None else math.inf
+        return (-rows[i]["lambda_star"], bound, i)
+
+    best = rows[min(range(len(rows)), key=rank)]
+    return {"scenario": sc.name, "contracts": rows,
+            "best": {"w_contract": best["w_contract"], "lambda_star": best["lambda_star"]}}
 
 
 def search_ceiling(sc: Scenario, machine: Machine, certified: float, start: float,
