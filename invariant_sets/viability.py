@@ -135,6 +135,12 @@ class HoldingLP:
 MAX_TREE_NODES = 400_000
 
 
+def _levels(dwell: int, depth: int, tail: int) -> list[int]:
+    """Branch choices made before each sample ``t = 0 … depth * dwell + tail``: the node count
+    at ``t`` is ``k`` to that power."""
+    return [min(-(-t // dwell), depth) for t in range(depth * dwell + tail + 1)]
+
+
 def _tree_edges(k: int, dwell: int, depth: int, tail: int
                 ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], int, int]:
     """The edges of the scenario tree: source node, destination node and the branch (the point
@@ -146,7 +152,7 @@ def _tree_edges(k: int, dwell: int, depth: int, tail: int
     count of earlier nodes plus ``p`` read as a base-``k`` number, the latest choice last.
     """
     T = depth * dwell + tail
-    level = [min(-(-t // dwell), depth) for t in range(T + 1)]
+    level = _levels(dwell, depth, tail)
     count = [k ** lv for lv in level]
     offset = np.concatenate([[0], np.cumsum(count)]).astype(np.int64)
     src, dst, branch = [], [], []
@@ -417,7 +423,7 @@ def switching_test(system: LinearSystem, S: Polytope, C: Polytope | None,
     if W.ndim != 2 or W.shape[0] < 1:
         raise ValueError(f"branches: got shape {W.shape}; allowed: (k, {system.q}) with k >= 1")
     k = W.shape[0]
-    nodes = sum(k ** min(-(-t // dwell), depth) for t in range(depth * dwell + tail + 1))
+    nodes = sum(k ** lv for lv in _levels(dwell, depth, tail))
     if nodes > MAX_TREE_NODES:
         raise ValueError(f"depth: got {depth} (with {k} branches and dwell {dwell}: {nodes} "
                          f"nodes); allowed: a tree of at most {MAX_TREE_NODES} nodes")
