@@ -216,14 +216,15 @@ def _assumptions_box(s: dict[str, Any]) -> str:
     lam = s.get("robustness_margin")
     lam_txt = ("not computed (run <code>mpc-gantry margin</code>)" if lam is None
                else f"certified for {fmt_num(lam, 1.0, '.3g')} &times; the declared uncertainty")
-    ceiling = (s.get("robustness_margin_search") or {}).get("ceiling") or {}
+    search = s.get("robustness_margin_search") or {}
+    ceiling = search.get("ceiling") or {}
     if lam is not None and ceiling.get("lambda") is not None:
         # docs/theory.md §10.3: a proof that no controller holds the design's constraints there
         proof = ceiling.get("proof") or {}
         top = fmt_num(ceiling["lambda"], 1.0, ".3g")
         lam_txt += (f"; no controller of any kind can certify {top} &times; it with this design"
                     f" ({escape(str(proof.get('reason', '')))})")
-    anyc = (s.get("robustness_margin_search") or {}).get("any_contract") or {}
+    anyc = search.get("any_contract") or {}
     if lam is not None and anyc.get("proven"):
         # ceiling.contract_cover: the same, whatever the contract between the axes
         lam_txt += (f"; nor {fmt_num(anyc['lambda'], 1.0, '.3g')} &times; it with any contract "

@@ -52,9 +52,10 @@ class _Verdict(Protocol):
 
 
 _V = TypeVar("_V", bound=_Verdict)
+_S = TypeVar("_S", bound=SetScenario)
 
 __all__ = ["ContractVerdict", "HoldingVerdict", "bisect_proven", "contract_cover",
-           "holding_test", "smallest_budget"]
+           "holding_test", "smallest_budget", "with_contract"]
 
 #: Samples a constant pair is held for when the reference does not move (the known input 0).
 HOLD_SAMPLES = 200
@@ -202,8 +203,7 @@ def _test_axis(problem: AxisProblem, Ts: float, switching: bool
     n = len(problem.systems)
     C = Polytope(problem.C_A, problem.C_b) if problem.C_A.size else None
     tested = 0
-    best: tuple[HoldingResult | None, int] = (None, 0)
-    closest: dict[int, HoldingResult] = {}
+    closest: dict[int, HoldingResult] = {}  # per model, the constant pair closest to a proof
     models = sorted({0, n // 2, n - 1})
 
     def S_of(i: int) -> Polytope:
@@ -219,24 +219,23 @@ def _test_axis(problem: AxisProblem, Ts: float, switching: bool
             r = _hold(problem.systems[i], S, C, w, a, horizon)
             if r.proven:
                 return r, i, tested
-            if best[0] is None or r.slack > best[0].slack:
-                best = (r, i)
             if i not in closest or r.slack > closest[i].slack:
                 closest[i] = r
-    if not switching:
-        return best[0], best[1], tested
-    for i in models:
-        s = problem.systems[i]
-        Wv = np.array(Polytope(s.W_A, s.W_b).vertices())
-        v = closest[i].w
-        branches = np.vstack([v, _farthest(Wv, v)])
-        tested += 1
-        r = _switch(s, S_of(i), C, branches, np.zeros(s.p), SWITCH_DWELL, SWITCH_DEPTH)
-        if r.proven:
-            return r, i, tested
-        if r.slack > (best[0].slack if best[0] is not None else -np.inf):
-            best = (r, i)
-    return best[0], best[1], tested
+    tried = [(closest[i], i) for i in models]
+    if switching:
+        for i in models:
+            s = problem.systems[i]
+            Wv = np.array(Polytope(s.W_A, s.W_b).vertices())
+            v = closest[i].w
+            branches = np.vstack([v, _farthest(Wv, v)])
+            tested += 1
+            r = _switch(s, S_of(i), C, branches, np.zeros(s.p), SWITCH_DWELL, SWITCH_DEPTH)
+            if r.proven:
+                return r, i, tested
+            tried.append((r, i))
+    # the first of the largest slack, in the order tried
+    r, i = max(tried, key=lambda ri: ri[0].slack)
+    return r, i, tested
 
 
 def _leans(r: HoldingResult, problem: AxisProblem) -> str:
@@ -376,6 +375,13 @@ def bisect_proven(test: Callable[[float], _V], lo: float, hi: float, proof: _V, 
     return lo, hi, proof
 
 
+def with_contract(scenario: _S, contract: float) -> _S:
+    """The scenario with another contract ``w_contract`` [m/s^2] between the axes (the rest of
+    its design unchanged)."""
+    return dataclasses.replace(scenario,  # type: ignore[type-var]
+                               sets=dataclasses.replace(scenario.sets, w_contract=contract))
+
+
 @dataclass(frozen=True)
 class ContractVerdict:
     """Whether *every* contract between the axes is out of reach (:func:`contract_cover`).
@@ -391,7 +397,7 @@ class ContractVerdict:
     below : float or None
         The largest contract tried without a head proof [m/s^2] (None when even
         :data:`CONTRACT_MIN` has one).
-    head : HoldingVerdict or None
+    head : HoldingVerdict
         The head's proof at ``contract`` (or its last verdict when there is none).
     beam : tuple of (float, float, HoldingVerdict)
         The beam's proof on each contract interval ``[lo, hi]``, from the top down and
@@ -406,7 +412,7 @@ class ContractVerdict:
     proven: bool
     contract: float | None
     below: float | None
-    head: HoldingVerdict | None
+    head: HoldingVerdict
     beam: tuple[tuple[float, float, HoldingVerdict], ...]
     reason: str
     tested: int
@@ -415,7 +421,7 @@ class ContractVerdict:
         """A JSON-ready summary (contracts in m/s^2)."""
         return {"proven": self.proven, "contract": self.contract, "below": self.below,
                 "reason": self.reason, "tested": self.tested,
-                "head": None if self.head is None else self.head.to_dict(),
+                "head": self.head.to_dict(),
                 "beam": [{"contracts": [lo, hi], "proven": v.proven, "reason": v.reason,
                           "depth": None if v.result is None else v.result.depth}
                          for lo, hi, v in self.beam]}
@@ -455,10 +461,6 @@ def contract_cover(scenario: SetScenario, machine: Machine, rel_tol: float = 0.0
     sm = scenario_models(scenario, machine)
     tested = 0
 
-    def at(c: float) -> SetScenario:
-        return dataclasses.replace(scenario,  # type: ignore[type-var]
-                                   sets=dataclasses.replace(scenario.sets, w_contract=c))
-
     def axis_at(axis: str, c_budget: float, c_rows: float) -> HoldingVerdict:
         """One axis' test with the budget and tolerance rows of contract ``c_budget`` and the
         contract rows of ``c_rows``."""
@@ -470,7 +472,7 @@ def contract_cover(scenario: SetScenario, machine: Machine, rel_tol: float = 0.0
         except NotCertifiableError as exc:
             return HoldingVerdict(True, axis, f"the tolerances leave no room: {exc}", None, 0,
                                   budget, 0)
-        head, beam = _problems(at(c_rows), machine, budget, alloc)
+        head, beam = _problems(with_contract(scenario, c_rows), machine, budget, alloc)
         return _axis_verdict(axis, head if axis == "x" else beam, scenario.Ts, switching,
                              budget, 0)
 

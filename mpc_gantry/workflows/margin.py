@@ -18,7 +18,6 @@ can.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import tomllib
 from collections.abc import Callable, Sequence
@@ -287,6 +286,8 @@ def contract_search(
     InputError
         An empty list or a contract outside (0, 1000] m/s^2 (before any search).
     """
+    from mpc_gantry.sets.ceiling import with_contract
+
     values = list(contracts)
     if not values:
         raise InputError("contracts", values, "at least one contract in (0, 1000] m/s^2")
@@ -297,8 +298,8 @@ def contract_search(
     rows: list[dict[str, Any]] = []
     for c in values:
         say(f"contract w_contract = {c:.4g} m/s^2")
-        sc_c = dataclasses.replace(sc, sets=dataclasses.replace(sc.sets, w_contract=c))
-        r = robustness_margin(sc_c, uncertainty, rel_tol, lambda_max, progress, ceiling=False)
+        r = robustness_margin(with_contract(sc, c), uncertainty, rel_tol, lambda_max, progress,
+                              ceiling=False)
         rows.append({"w_contract": c, "lambda_star": r["lambda_star"], "bracket": r["bracket"],
                      "trials": r["trials"], "certified": r["certified"]})
 
